@@ -1,7 +1,7 @@
 """calib: rig files, calibration tables and the calibration wizard's logic: Track → servo
 targets. Knows nothing of how bytes reach a servo."""
 
-from .planner import source_values, targets
+from .planner import slowed, source_values, targets
 from .rig import BusConfig, Channel, Idle, Rig, RigError, Safety
 from .rigfile import load_rig, loads_rig, shipped_rigs
 from .safety import clamp_step
@@ -26,6 +26,7 @@ __all__ = [
     "loads_rig",
     "parse_source",
     "shipped_rigs",
+    "slowed",
     "source_values",
     "targets",
 ]

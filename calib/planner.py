@@ -334,8 +334,13 @@ def _report_channel(name: str, units: str, z_des: np.ndarray, z_out: np.ndarray,
 
 
 def targets(rig: Rig, track: Track, *, lookahead: bool = True,
-            prominence: float = KEY_PROMINENCE) -> ServoTrack:
-    """Servo targets ``(T, C)`` for ``track`` on ``rig``; see the module docstring."""
+            prominence: float = KEY_PROMINENCE, speed: float = 1.0) -> ServoTrack:
+    """Servo targets ``(T, C)`` for ``track`` on ``rig``; see the module docstring.
+    ``speed`` (0 < speed <= 1): plan at that fraction of the rig's slew limits (for a bus
+    that carries only that much, see :func:`slowed`)."""
+    if not 0.0 < speed <= 1.0:
+        raise ValueError(f"speed must be in (0, 1], got {speed!r}")
+    vmax = rig.max_velocity * speed
     raw = _desired_ct(rig, _sources_ct(rig, track))
     lo, hi = rig.lower[:, None], rig.upper[:, None]
     clamped = np.count_nonzero((raw < lo) | (raw > hi), axis=1)
@@ -347,10 +352,10 @@ def targets(rig: Rig, track: Track, *, lookahead: bool = True,
         out = z
         keys = [Keys.none() for _ in rig.channels]
     elif lookahead:
-        out, keys = plan_lookahead(z, dt, rig.max_velocity, rig.max_acceleration,
+        out, keys = plan_lookahead(z, dt, vmax, rig.max_acceleration,
                                    [c.keep for c in rig.channels], prominence * span)
     else:
-        out = plan_clip(z, dt, rig.max_velocity, rig.max_acceleration)
+        out = plan_clip(z, dt, vmax, rig.max_acceleration)
         keys = find_keys(z, prominence * span)
     values = np.clip(out * direction, lo, hi)
     zo = values * direction
@@ -360,4 +365,33 @@ def targets(rig: Rig, track: Track, *, lookahead: bool = True,
                for c, ch in enumerate(rig.channels)}
     return ServoTrack(track.times.copy(), np.ascontiguousarray(values.T), rig.names,
                       TargetReport("lookahead" if lookahead else "clip", reports),
-                      tuple(c.units for c in rig.channels))
+                      tuple(c.units for c in rig.channels),
+                      desired=np.ascontiguousarray((z * direction).T))
+
+
+def slowed(rig: Rig, servo_track: ServoTrack, speed: float) -> ServoTrack:
+    """``servo_track`` re-planned through its own key poses at ``speed`` (0 < speed <= 1)
+    of the rig's slew limits, the poses kept on time (less travel where there is no time for
+    more). For a bus that can carry only that much: the streamer proves each goal arrived
+    before the next may move, and the proof's round trip is time no step may use. Planned
+    from the track's ``desired`` positions when it has them (as :func:`targets` at that
+    speed), else from its values; the track itself when no channel moves faster than that
+    anyway."""
+    if not 0.0 < speed <= 1.0:
+        raise ValueError(f"speed must be in (0, 1], got {speed!r}")
+    if len(servo_track) < 2 or speed >= 1.0:
+        return servo_track
+    dt = 1.0 / servo_track.rate
+    vmax = rig.max_velocity * speed
+    direction = np.array([ch.direction for ch in rig.channels], dtype=float)[:, None]
+    if not (np.abs(np.diff(servo_track.values, axis=0)).max(axis=0) > vmax * dt).any():
+        return servo_track
+    src = servo_track.values if servo_track.desired is None else servo_track.desired
+    z = np.ascontiguousarray(src.T) * direction
+    out, _ = plan_lookahead(z, dt, vmax, rig.max_acceleration,
+                            [c.keep for c in rig.channels],
+                            KEY_PROMINENCE * (rig.upper - rig.lower))
+    values = np.clip(out * direction, rig.lower[:, None], rig.upper[:, None])
+    return ServoTrack(servo_track.times, np.ascontiguousarray(values.T),
+                      servo_track.channels, servo_track.report, servo_track.units,
+                      servo_track.desired)

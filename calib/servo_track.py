@@ -93,7 +93,9 @@ class ServoTrack:
     """Servo targets over time, already clamped and slew-limited.
 
     times : (T,) s, uniform; values : (T, C) float, servo units; channels : names (rig
-    order); units : per channel ("ticks" | "us"), may be empty.
+    order); units : per channel ("ticks" | "us"), may be empty; desired : (T, C) or None,
+    the clamped positions the targets were planned from (so :func:`calib.slowed` can plan
+    them again at a lower speed; a stored track has none).
     """
 
     times: np.ndarray
@@ -101,6 +103,12 @@ class ServoTrack:
     channels: tuple[str, ...]
     report: TargetReport = field(default_factory=lambda: TargetReport("stored"))
     units: tuple[str, ...] = field(default=())
+    desired: np.ndarray | None = None
+
+    def retimed(self, times: np.ndarray) -> ServoTrack:
+        """The same samples on other ``times`` (e.g. moved onto an output's audio time)."""
+        return ServoTrack(np.asarray(times, float), self.values, self.channels, self.report,
+                          self.units, self.desired)
 
     @property
     def rate(self) -> float:
@@ -158,7 +166,11 @@ class ServoTrack:
             return self
         dt = 1.0 / self.rate
         t = np.arange(int(np.floor((self.times[-1] - start) / dt + 1e-9)) + 1) * dt
-        return ServoTrack(t, self.sample(start + t), self.channels, self.report, self.units)
+        desired = None
+        if self.desired is not None:
+            desired = ServoTrack(self.times, self.desired, self.channels).sample(start + t)
+        return ServoTrack(t, self.sample(start + t), self.channels, self.report, self.units,
+                          desired)
 
     # -- files ------------------------------------------------------------------------
     def save(self, path: str | os.PathLike) -> Path:

@@ -110,8 +110,7 @@ def play_line(bus: Bus, rig: Rig, servo: ServoTrack, samples: np.ndarray, sample
             if not out.playing:
                 out.start()
         if offset:  # on the output's audio time
-            servo = ServoTrack(servo.times + offset, servo.values, servo.channels,
-                               servo.report, servo.units)
+            servo = servo.retimed(servo.times + offset)
             phonemes = [p._replace(start=p.start + offset, end=p.end + offset)
                         for p in phonemes]
     # What the process holds so far is left out of the collector's scans while the line
@@ -154,7 +153,7 @@ def play_line(bus: Bus, rig: Rig, servo: ServoTrack, samples: np.ndarray, sample
                 time.sleep(SIM_RECORD_TAIL_S)
             physical = physical_trace(bus, since=began)
         report = build_report(
-            log=log, rig=rig, servo_track=servo, audio_start=out.start_monotonic,
+            log=log, rig=rig, servo_track=streamer.track, audio_start=out.start_monotonic,
             audio_duration=duration if report_duration is None else report_duration,
             rate=config.rate, phonemes=phonemes, physical=physical,
             physical_source="hw_sim physical position (1 kHz)" if physical is not None
@@ -268,7 +267,7 @@ def play_figures(parts: Sequence[Part], samples: np.ndarray, sample_rate: int, *
         for k, p in enumerate(parts):
             physical = physical_trace(p.bus) if p.bus.sim is not None else None
             report = build_report(
-                log=logs[k], rig=p.rig, servo_track=p.servo,
+                log=logs[k], rig=p.rig, servo_track=streamers[k].track,
                 audio_start=out.start_monotonic,
                 audio_duration=duration if report_duration is None else report_duration,
                 rate=config.rate, phonemes=p.phonemes, physical=physical,

@@ -373,7 +373,9 @@ def build_report(*, log: RunLog, rig: Rig, servo_track: ServoTrack, audio_start:
         "audio": {"output": audio_name, "start_monotonic": round(audio_start, 6),
                   "duration_s": round(audio_duration, 4)},
         "frames": {"rate_hz": rate, "sent": log.frames_sent, "streamed": len(streamed),
-                   "dropped": log.frames_dropped},
+                   "dropped": log.frames_dropped,
+                   # the fraction of the slew limits the line was planned at for the bus
+                   "planned_speed": round(float(log.speed), 3)},
         "jitter": jitter_stats(log),
         "lead_ms": {n: round(float(x) * 1000.0, 2)
                     for n, x in zip(log.channels, log.lead_s, strict=True)},

@@ -25,7 +25,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from calib import Rig, ServoTrack, clamp_step
+from calib import Rig, ServoTrack, clamp_step, slowed
 from lipmodel.errors import InputError
 
 from ..backends import Bus
@@ -54,6 +54,14 @@ STILL_STEP = 0.5
 IDLE_TELEMETRY_EVERY = 5
 #: Reads of where the servos are before a line starts (a lost read-back is not a fault).
 START_READS = 5
+#: The line is re-planned at the speed the bus can prove: the part of a frame left after
+#: the read-back that proves the last goal (this many times its median of the last
+#: READ_COSTS reads, plus the goal's write), never below MIN_SPEED; below SLOW_NOTE the
+#: user is told.
+PROOF_MARGIN = 1.25
+READ_COSTS = 8
+MIN_SPEED = 0.2
+SLOW_NOTE = 0.7
 #: Frame rates the streamer runs at [Hz]: below 1 a mouth cannot follow speech; above 1000
 #: the sleep between frames is shorter than the OS timer's slack.
 MIN_RATE, MAX_RATE = 1.0, 1000.0
@@ -118,6 +126,8 @@ class RunLog:
     reconnects: int = 0
     stalls: list[tuple[float, float]] = field(default_factory=list)
     end_reason: str = ""
+    #: the fraction of the slew limits the line was planned at for this bus (1: all)
+    speed: float = 1.0
     neutral_reached: bool = False
     torque_released: bool = False
 
@@ -177,9 +187,12 @@ class Streamer:
         #: when the last goal sent reached the servos at the latest (a reply after it)
         self.prev_t = time.monotonic()
         self._unproven = False  # a goal has left that no reply has followed yet
+        self._moved = False  # the last goal sent moved (by STILL_STEP or more)
         self.idle_relax_s = rig.safety.idle_relax_s
         self.policy = rig.safety.on_hardware_error
         self._tel_cost = 0.002  # running estimate of one read-back [s]
+        self._read_costs: list[float] = []  # the last few good read-backs [s]
+        self._write_cost = 0.0  # the last goal write [s]
         self._tel_count = 0
         self._silent = np.zeros(len(bus.names), dtype=int)
         self._silent_since = np.zeros(len(bus.names))  # when each silence began
@@ -211,11 +224,36 @@ class Streamer:
                 self._move_to(self.track.values[0], self.cfg.preroll_s)
             if self.stop.is_set():
                 raise Stopped("stopped before the line started")
+            self._fit_to_bus()
             start_audio()
             self.log.event("audio started")
             self._stream(duration)
 
         return self._run(body, end)
+
+    def _fit_to_bus(self) -> None:
+        """Re-plan the line at the speed the bus can prove (:func:`calib.slowed`): a step
+        counts from the reply of the read after the last goal, so the round trip is time
+        of every frame no step may use. Said when it costs much. Not for shows (frame-locked
+        or chasing timecode), whose goals are the show's own frames."""
+        if (not self.bus.TELEMETRY or not self._read_costs or self.cfg.locked
+                or self.cfg.follow):
+            return
+        dead = PROOF_MARGIN * float(np.median(self._read_costs)) + self._write_cost
+        speed = min(1.0, max(MIN_SPEED, 1.0 - dead / self.period))
+        self.log.speed = speed
+        if speed >= 1.0:
+            return
+        track = slowed(self.rig, self.track, speed)
+        if track is not self.track:
+            self.track, self.ahead = track, track.shifted(self.lead)
+        if speed < SLOW_NOTE:
+            note = (f"read-backs take {1000 * dead:.1f} ms of each {1000 * self.period:g} ms "
+                    f"frame: the line moves at {100 * speed:.0f} % of the slew limits "
+                    "(a lower frame rate, or a USB adapter's latency timer at 1 ms, gives "
+                    "more)")
+            self.log.event(note)
+            self.say(note)
 
     def run_frames(self, frames: FrameQueue, end: str = "release") -> RunLog:
         """Stream frames as a live input makes them (a microphone's): pre-roll to neutral,
@@ -266,7 +304,10 @@ class Streamer:
         off = np.flatnonzero(self.bus.enabled & ~self.bus.torque_on)
         if off.size:  # (a clause going on from the last has torque on already)
             self.bus.torque(True, off)
+        t0 = time.monotonic()
         pos = self.bus.read_positions()
+        if np.isfinite(pos[self.bus.enabled]).all():  # a whole read: what one costs
+            self._read_costs.append(time.monotonic() - t0)
         for _ in range(START_READS - 1):  # a read-back lost on a noisy bus is read again
             unknown = ~np.isfinite(pos) & self.bus.enabled
             if not unknown.any() or self.bus.OPEN_LOOP or self.stop.is_set():
@@ -346,8 +387,7 @@ class Streamer:
             try:
                 self._send(target, deadline, audio=a)
                 frame += 1
-                if self.bus.TELEMETRY and frame % cfg.telemetry_every == 0:
-                    self._telemetry(deadline + self.period)
+                self._after_send(frame, deadline + self.period)
             except PortLost as e:
                 self._reconnect(e)
                 deadline = time.monotonic()
@@ -429,8 +469,7 @@ class Streamer:
                 self._reconnect(e)
                 continue
             k += 1
-            if self.bus.TELEMETRY and k % cfg.telemetry_every == 0:
-                self._telemetry(self.clock.to_monotonic(float(k) / cfg.rate))
+            self._after_send(k, self.clock.to_monotonic(float(k) / cfg.rate))
 
     def _stream_follow(self, duration: float) -> None:
         """Frame k (the track at k/rate, + each channel's lead, as in the locked mode) is
@@ -469,8 +508,7 @@ class Streamer:
                     self._reconnect(e)
                     continue
                 sent_k, count = k, count + 1
-                if count % cfg.telemetry_every == 0:
-                    self._telemetry(time.monotonic() + self.period)
+                self._after_send(count, time.monotonic() + self.period)
             else:
                 self.watchdog.beat()  # holding a pose is not a stall
             # wake when the position reaches the next frame, and at least once a period
@@ -540,8 +578,10 @@ class Streamer:
         self._idle(target, now)
         sent, clamped = self.clamp(self.rig, self.prev, target, max(dt, 1e-6))
         sent = np.asarray(sent, dtype=float)
+        w0 = time.monotonic()
         self.bus.write_goals(sent)
         t = time.monotonic()
+        self._write_cost = t - w0
         self.watchdog.beat()
         log = self.log
         log.frame_t.append(t)
@@ -553,6 +593,15 @@ class Streamer:
         # read-back's reply after it moves that on to when it surely had arrived)
         self.prev, self.prev_t = sent, t
         self._unproven = True
+        self._moved = moving
+
+    def _after_send(self, count: int, next_deadline: float) -> None:
+        """The read-back after a frame: after every goal that moved (so the next frame's
+        step is proven before its deadline, and its slew budget counts from just after this
+        frame, not from a read made at the last moment before it), else every
+        ``telemetry_every``-th frame."""
+        if self._moved or count % self.cfg.telemetry_every == 0:
+            self._telemetry(next_deadline)
 
     def _prove(self) -> bool:
         """Make sure the last goal sent has reached the servos: a read after it whose
@@ -611,6 +660,7 @@ class Streamer:
             # 34 ms each) is the price of finding a fault, and must not stop the search
             t1 = time.monotonic()
             self._tel_cost = 0.8 * self._tel_cost + 0.2 * (t1 - t0)
+            self._read_costs = [*self._read_costs[-(READ_COSTS - 1):], t1 - t0]
             self._proven_at(t1)  # its reply came after the goal: that goal has arrived
             if not errors:
                 log.telemetry_t.append(tel.t)
