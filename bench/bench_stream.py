@@ -67,12 +67,16 @@ def _stream_once(rate: float, spin: bool, utt, tmp: Path) -> dict:
         out.close()
     rec = hw_sim.load(rec_path)
     jaw = rec.positions_of(rig.channels[0].id)
-    poses = measure_offsets(st.times, st.values[:, 0], jaw[:, 0] - audio_start, jaw[:, 1],
+    # against the plan streamed: the line re-planned at the speed the bus can prove (as
+    # the sync report does); how much of the slew limits that was is its own row
+    plan = streamer.track
+    poses = measure_offsets(plan.times, plan.values[:, 0], jaw[:, 0] - audio_start, jaw[:, 1],
                             rig.channels[0].max - rig.channels[0].min)
     streamed = int(np.isfinite(log.frame_audio).sum())
     return {"cpu_per_s": cpu / max(wall, 1e-9), "jitter": jitter_stats(log),
             "offset": offset_stats(poses), "dropped": log.frames_dropped,
-            "streamed": streamed, "errors": log.errors, "reads": len(log.telemetry_t)}
+            "streamed": streamed, "errors": log.errors, "reads": len(log.telemetry_t),
+            "speed": log.speed}
 
 
 def run(quick: bool) -> list[Row]:
@@ -98,6 +102,8 @@ def run(quick: bool) -> list[Row]:
                             spin["jitter"]["p99_ms"], "SDK default timeout=0"))
             rows.append(Row(name, f"frames dropped ({tag})", ours["dropped"], "frames",
                             spin["dropped"], "SDK default timeout=0"))
+            rows.append(Row(name, f"planned speed, of the slew limits ({tag})",
+                            ours["speed"], "", spin["speed"], "SDK default timeout=0"))
             o = ours["offset"]
             rows.append(Row(name, f"offset |median| ({tag}, {o['count']} poses)",
                             abs(o["p50_ms"]) if o["count"] else float("nan"), "ms",

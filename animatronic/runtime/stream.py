@@ -387,7 +387,8 @@ class Streamer:
             try:
                 self._send(target, deadline, audio=a)
                 frame += 1
-                self._after_send(frame, deadline + self.period)
+                self._after_send(frame, deadline + self.period,
+                                 self.ahead.sample(a + self.period))
             except PortLost as e:
                 self._reconnect(e)
                 deadline = time.monotonic()
@@ -420,8 +421,12 @@ class Streamer:
                     break
                 item = nxt
             last_frame = now
-            self._sleep_to(item.due)
             try:
+                if self._unproven and self._moves(item.values):
+                    # prove the last goal now, before this frame is due: its step then
+                    # counts from this read, not from one made at the last moment
+                    self._prove()
+                self._sleep_to(item.due)
                 before = self.prev
                 self._send(item.values, item.due, audio=item.audio)
                 still = not np.any(np.abs(self.prev - before) >= STILL_STEP)
@@ -567,7 +572,7 @@ class Streamer:
         target = np.where(self.bus.enabled, target, self.prev)
         # a step under half a unit changes what the wire carries (whole units) by at
         # most one: no proof needed for it
-        moving = bool(np.any(np.abs(target - self.prev) >= STILL_STEP))
+        moving = self._moves(target)
         proven = not moving or self._prove()
         now = time.monotonic()
         dt = min(now - self.prev_t, self.cfg.max_dt_frames * self.period) if proven else 0.0
@@ -595,13 +600,25 @@ class Streamer:
         self._unproven = True
         self._moved = moving
 
-    def _after_send(self, count: int, next_deadline: float) -> None:
-        """The read-back after a frame: after every goal that moved (so the next frame's
-        step is proven before its deadline, and its slew budget counts from just after this
-        frame, not from a read made at the last moment before it), else every
-        ``telemetry_every``-th frame."""
-        if self._moved or count % self.cfg.telemetry_every == 0:
+    def _after_send(self, count: int, next_deadline: float,
+                    upcoming: np.ndarray | None = None) -> None:
+        """The read-back after a frame: after every goal that moved and before a frame
+        that will (``upcoming``: its target, when known), so the next step is proven before
+        its deadline and its slew budget counts from just after this frame, not from a
+        read made at the last moment before it; else every ``telemetry_every``-th frame."""
+        if self._moved or (upcoming is not None and self._moves(upcoming)):
+            # even when it does not fit before the next deadline: that frame needs it, and
+            # made inside it the read would delay it and the one after (a frame late by a
+            # read leaves too little time for its own read after it), and leave its step
+            # no time at all
+            self._telemetry(next_deadline, needed=True)
+        elif count % self.cfg.telemetry_every == 0:
             self._telemetry(next_deadline)
+
+    def _moves(self, target: np.ndarray) -> bool:
+        """Whether sending ``target`` would move a servo (by STILL_STEP or more)."""
+        step = np.abs(np.asarray(target, dtype=float) - self.prev)[self.bus.enabled]
+        return bool(np.any(step >= STILL_STEP))
 
     def _prove(self) -> bool:
         """Make sure the last goal sent has reached the servos: a read after it whose
@@ -635,10 +652,12 @@ class Streamer:
             self._relaxed = True
             self.log.event("torque relaxed (idle)")
 
-    def _telemetry(self, next_deadline: float) -> None:
+    def _telemetry(self, next_deadline: float, needed: bool = False) -> None:
+        """A read-back slot, skipped when it would make the next frame late (unless that
+        frame ``needed`` it to move)."""
         if not self.bus.TELEMETRY:
             return  # the bus reads nothing back (DMX)
-        if next_deadline - time.monotonic() < 1.2 * self._tel_cost:
+        if not needed and next_deadline - time.monotonic() < 1.2 * self._tel_cost:
             # would delay the next frame: skip this read-back, and trust the estimate a
             # little less each time, so one slow read cannot stop telemetry for good
             self._tel_cost *= 0.9

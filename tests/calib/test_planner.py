@@ -7,7 +7,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from calib import Rig, load_rig, loads_rig, targets
+from calib import Rig, ServoTrack, load_rig, loads_rig, slowed, targets
 from lipmodel import PARAMS, Track
 from lipmodel.params import INDEX, LOWER, UPPER
 
@@ -150,3 +150,43 @@ def test_track_columns_by_name_and_unknown_column():
     assert out.column("jaw_open")[0] == pytest.approx(2290)
     with pytest.raises(Exception, match="not a lip parameter"):
         targets(rig, Track(t, np.zeros((10, 1)), names=("smile",)))
+
+
+def test_slowed_plans_again_from_the_desired_path_at_a_fraction_of_the_slew():
+    """The streamer's re-plan for a bus that proves only part of each frame: the same
+    closures, on time, within the lower speed — as planning at that speed from the start."""
+    rig = loads_rig(rig_text(jaw_v=2800, jaw_a=400000, keep="low"))  # the slew binds
+    track, onsets = speech_like_jaw()
+    full = targets(rig, track)
+    assert full.desired is not None and full.desired.shape == full.values.shape
+    slow = slowed(rig, full, 0.6)
+    np.testing.assert_allclose(slow.values, targets(rig, track, speed=0.6).values, atol=1e-9)
+    dt = 1.0 / full.rate
+    step = np.abs(np.diff(slow.values, axis=0))
+    assert np.all(step <= 0.6 * rig.max_velocity * dt * (1 + 1e-9) + 1e-9)
+    assert np.abs(np.diff(full.values, axis=0)).max(axis=0)[0] > 0.6 * 2800 * dt  # it had to
+    closed = rig.channel("jaw_open").to_servo(0.0)
+    np.testing.assert_allclose(slow.column("jaw_open")[onsets], closed, atol=0.5)
+    # a track that never moves that fast is the track itself; a stored one (no desired
+    # path) is planned from its values
+    assert slowed(rig, full, 1.0) is full
+    still = targets(rig, Track(track.times, np.zeros_like(track.values)))
+    assert slowed(rig, still, 0.3) is still
+    stored = ServoTrack(full.times, full.values, full.channels)
+    again = slowed(rig, stored, 0.6)
+    assert np.all(np.abs(np.diff(again.values, axis=0))
+                  <= 0.6 * rig.max_velocity * dt * (1 + 1e-9) + 1e-9)
+    with pytest.raises(ValueError, match="speed"):
+        slowed(rig, full, 0.0)
+    with pytest.raises(ValueError, match="speed"):
+        targets(rig, track, speed=1.5)
+
+
+def test_a_clause_cut_from_a_track_keeps_its_desired_path():
+    rig = loads_rig(rig_text())
+    track, _ = speech_like_jaw()
+    full = targets(rig, track)
+    part = full.from_time(1.0)
+    np.testing.assert_allclose(part.desired, full.desired[100:], atol=1e-9)
+    moved = full.retimed(full.times + 2.0)
+    assert moved.desired is full.desired and moved.times[0] == pytest.approx(2.0)
