@@ -213,6 +213,7 @@ class DynamixelBus(SdkBus):
         self._err_read = sdk.GroupSyncRead(self._port, self._ph, *ct["hardware_error_status"])
         self._wd_read = sdk.GroupSyncRead(self._port, self._ph, *ct["bus_watchdog"])
         self._read_ids: tuple[int, ...] = ()
+        self._read_key = b""  # the mask the read groups were last set for
         self._set_read_ids(self.enabled)
         # Fast sync read if the bus supports it; otherwise the plain sync read.
         self.fast_read = True
@@ -222,6 +223,10 @@ class DynamixelBus(SdkBus):
                 raise BusError(f"{self.port}: sync read of present position fails")
 
     def _set_read_ids(self, mask: np.ndarray) -> None:
+        key = np.asarray(mask, dtype=bool).tobytes()
+        if key == self._read_key:
+            return
+        self._read_key = key
         ids = tuple(i for i, m in zip(self.ids, mask, strict=True) if m)
         if ids == self._read_ids:
             return

@@ -427,11 +427,11 @@ class Streamer:
                     # counts from this read, not from one made at the last moment
                     self._prove()
                 self._sleep_to(item.due)
-                before = self.prev
                 self._send(item.values, item.due, audio=item.audio)
-                still = not np.any(np.abs(self.prev - before) >= STILL_STEP)
                 count += 1
-                if not still or count % IDLE_TELEMETRY_EVERY == 0:
+                if self._moved:  # the next frame's step counts from this read's reply
+                    self._telemetry(item.due + self.period, needed=True)
+                elif count % IDLE_TELEMETRY_EVERY == 0:
                     self._telemetry(item.due + self.period)
             except PortLost as e:
                 self._reconnect(e)
@@ -593,7 +593,9 @@ class Streamer:
         log.frame_late.append(0.0 if deadline is None else now - deadline)
         log.frame_audio.append(audio)
         log.frame_goals.append(sent)
-        log.clamps += np.asarray(clamped, dtype=bool) & self.bus.enabled
+        clamped = np.asarray(clamped, dtype=bool)
+        if clamped.any():
+            log.clamps += clamped & self.bus.enabled
         # the next step counts from when this goal really left (at the earliest now; a
         # read-back's reply after it moves that on to when it surely had arrived)
         self.prev, self.prev_t = sent, t
@@ -689,6 +691,8 @@ class Streamer:
         # A servo is gone after SILENT_ROUNDS read-backs in a row without an answer (one
         # lost packet on a noisy bus is not a fault); a hardware error counts at once.
         silent = (tel.errors < 0) & self.bus.enabled
+        if not silent.any() and not self._silent.any() and not (tel.errors > 0).any():
+            return tel.ok  # every servo answered, none in fault: nothing to count
         now = time.monotonic()
         self._silent_since = np.where(silent & (self._silent == 0), now, self._silent_since)
         self._silent = np.where(silent, self._silent + 1, 0)
