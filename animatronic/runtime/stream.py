@@ -60,6 +60,12 @@ START_READS = 5
 #: user is told.
 PROOF_MARGIN = 1.25
 READ_COSTS = 8
+#: ... only when that is below this: above, the full-speed plan loses a step's tick here
+#: and there to the clamp and the next frame catches up, while a plan even a few percent
+#: slower leaves a fast bilabial's closure short (at 0.93 the jaw stopped 2.1 ticks above
+#: closed on a /b/); below, the clamp holds back frame after frame and the motion lags
+#: (at 0.74: offset p99 15.7 ms against 8.8 ms planned at that speed)
+REPLAN_BELOW = 0.75
 MIN_SPEED = 0.2
 SLOW_NOTE = 0.7
 #: Frame rates the streamer runs at [Hz]: below 1 a mouth cannot follow speech; above 1000
@@ -241,9 +247,9 @@ class Streamer:
             return
         dead = PROOF_MARGIN * float(np.median(self._read_costs)) + self._write_cost
         speed = min(1.0, max(MIN_SPEED, 1.0 - dead / self.period))
+        if speed >= REPLAN_BELOW:
+            return  # a quick bus: the clamp trims the odd step by a tick at most
         self.log.speed = speed
-        if speed >= 1.0:
-            return
         track = slowed(self.rig, self.track, speed)
         if track is not self.track:
             self.track, self.ahead = track, track.shifted(self.lead)
@@ -429,9 +435,9 @@ class Streamer:
                 self._sleep_to(item.due)
                 self._send(item.values, item.due, audio=item.audio)
                 count += 1
-                if self._moved:  # the next frame's step counts from this read's reply
-                    self._telemetry(item.due + self.period, needed=True)
-                elif count % IDLE_TELEMETRY_EVERY == 0:
+                # (when it fits: a live input's frames come in bunches, each due at its
+                # own time; one that moves unproven is proven before its due time above)
+                if self._moved or count % IDLE_TELEMETRY_EVERY == 0:
                     self._telemetry(item.due + self.period)
             except PortLost as e:
                 self._reconnect(e)

@@ -47,21 +47,3 @@ def test_late_replies_at_200_hz_give_a_slower_plan_that_stays_on_time(simulate,
     assert o["count"] >= 15, o
     assert abs(o["p50_ms"]) <= 5.0 and o["p99_abs_ms"] <= 15.0, o["poses"]
     assert r["jitter"]["p99_ms"] <= 2.0, r["jitter"]
-
-
-def test_a_quick_bus_keeps_the_plan_nearly_as_it_was(simulate, sim_rig_path):
-    """Replies at once (a pty): the proof costs a few percent of a 10 ms frame at most."""
-    rig = load_rig(sim_rig_path)
-    line = prepare_text("Bob bought a map of Bombay.", rig)
-    utt = line.utterance
-    said: list[str] = []
-    with simulate(rig) as sim:
-        bus = open_bus(rig, port=sim.port)
-        try:
-            bus.connect()
-            res = play_line(bus, rig, line.servo, utt.audio, utt.sample_rate, audio="none",
-                            phonemes=utt.phonemes, say=said.append)
-        finally:
-            bus.close()
-    assert res.code == 0 and res.log.speed >= 0.8, res.log.speed
-    assert not any("of the slew limits" in s for s in said)

@@ -68,6 +68,9 @@ def test_speech_offset_from_the_read_back_of_a_port_run(simulate, sim_rig_path, 
     assert o["measured_from"] == "present position read back"
     tel = r["telemetry"]
     assert tel["rate_hz"] >= 80 and tel["interval_ms"] <= 12.5, tel
+    # replies at once (a pty): the proof costs a few percent of each frame, and the line
+    # keeps its full-speed plan (tests/animatronic/runtime/test_slow_replies.py: a slow bus)
+    assert r["frames"]["planned_speed"] == 1.0
     line = capsys.readouterr().out
     assert "offset to speech" in line and "to plan" in line and "p99" in line
     print(f"--port: speech {o['p50_ms']:+.2f} ms median, p99 {o['p99_abs_ms']:.2f} ms, "
