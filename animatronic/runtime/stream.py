@@ -66,6 +66,8 @@ READ_COSTS = 8
 #: closed on a /b/); below, the clamp holds back frame after frame and the motion lags
 #: (at 0.74: offset p99 15.7 ms against 8.8 ms planned at that speed)
 REPLAN_BELOW = 0.75
+#: A read that takes more than this share of a frame is not forced between two frames.
+FITS_FRAME = 0.8
 MIN_SPEED = 0.2
 SLOW_NOTE = 0.7
 #: Frame rates the streamer runs at [Hz]: below 1 a mouth cannot follow speech; above 1000
@@ -249,17 +251,24 @@ class Streamer:
         speed = min(1.0, max(MIN_SPEED, 1.0 - dead / self.period))
         if speed >= REPLAN_BELOW:
             return  # a quick bus: the clamp trims the odd step by a tick at most
+        if dead >= FITS_FRAME * self.period:
+            # a read takes (nearly) a whole frame: no speed is provable every frame; the
+            # plan stays, the clamp does what it can, and the user is told
+            self._say_slow(dead, "hardly moves: each goal waits for a read-back")
+            return
         self.log.speed = speed
         track = slowed(self.rig, self.track, speed)
         if track is not self.track:
             self.track, self.ahead = track, track.shifted(self.lead)
         if speed < SLOW_NOTE:
-            note = (f"read-backs take {1000 * dead:.1f} ms of each {1000 * self.period:g} ms "
-                    f"frame: the line moves at {100 * speed:.0f} % of the slew limits "
-                    "(a lower frame rate, or a USB adapter's latency timer at 1 ms, gives "
-                    "more)")
-            self.log.event(note)
-            self.say(note)
+            self._say_slow(dead, f"moves at {100 * speed:.0f} % of the slew limits")
+
+    def _say_slow(self, dead: float, what: str) -> None:
+        note = (f"read-backs take {1000 * dead:.1f} ms of each {1000 * self.period:g} ms "
+                f"frame: the line {what} (a lower frame rate, or a USB adapter's latency "
+                "timer at 1 ms, gives more)")
+        self.log.event(note)
+        self.say(note)
 
     def run_frames(self, frames: FrameQueue, end: str = "release") -> RunLog:
         """Stream frames as a live input makes them (a microphone's): pre-roll to neutral,
@@ -618,8 +627,9 @@ class Streamer:
             # even when it does not fit before the next deadline: that frame needs it, and
             # made inside it the read would delay it and the one after (a frame late by a
             # read leaves too little time for its own read after it), and leave its step
-            # no time at all
-            self._telemetry(next_deadline, needed=True)
+            # no time at all — unless a read takes most of a frame anyway (then reads are
+            # made only where they fit, as telemetry)
+            self._telemetry(next_deadline, needed=self._tel_cost < FITS_FRAME * self.period)
         elif count % self.cfg.telemetry_every == 0:
             self._telemetry(next_deadline)
 
