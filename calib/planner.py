@@ -333,40 +333,66 @@ def _report_channel(name: str, units: str, z_des: np.ndarray, z_out: np.ndarray,
         amplitude_miss=miss, time_miss=(first - keys.start) * dt)
 
 
-def targets(rig: Rig, track: Track, *, lookahead: bool = True,
-            prominence: float = KEY_PROMINENCE, speed: float = 1.0) -> ServoTrack:
-    """Servo targets ``(T, C)`` for ``track`` on ``rig``; see the module docstring.
-    ``speed`` (0 < speed <= 1): plan at that fraction of the rig's slew limits (for a bus
-    that carries only that much, see :func:`slowed`)."""
+def _check_speed(speed: float) -> None:
     if not 0.0 < speed <= 1.0:
         raise ValueError(f"speed must be in (0, 1], got {speed!r}")
-    vmax = rig.max_velocity * speed
-    raw = _desired_ct(rig, _sources_ct(rig, track))
-    lo, hi = rig.lower[:, None], rig.upper[:, None]
-    clamped = np.count_nonzero((raw < lo) | (raw > hi), axis=1)
-    direction = np.array([ch.direction for ch in rig.channels])[:, None]
-    z = np.clip(raw, lo, hi) * direction
-    dt = 1.0 / track.rate if len(track) > 1 else 0.0
+
+
+def _plan(rig: Rig, z: np.ndarray, dt: float, speed: float, lookahead: bool,
+          prominence: float) -> tuple[np.ndarray, list[Keys]]:
+    """The oriented, clamped desired positions ``z`` (C, T) planned at ``speed`` of the
+    rig's slew limits: the oriented planned positions (C, T), within limits, and each
+    channel's key poses."""
     span = rig.upper - rig.lower
-    if len(track) < 2:
-        out = z
-        keys = [Keys.none() for _ in rig.channels]
+    vmax = rig.max_velocity * speed
+    if z.shape[1] < 2:
+        out, keys = z, [Keys.none() for _ in rig.channels]
     elif lookahead:
         out, keys = plan_lookahead(z, dt, vmax, rig.max_acceleration,
                                    [c.keep for c in rig.channels], prominence * span)
     else:
         out = plan_clip(z, dt, vmax, rig.max_acceleration)
         keys = find_keys(z, prominence * span)
-    values = np.clip(out * direction, lo, hi)
-    zo = values * direction
+    direction = _direction(rig)
+    return np.clip(out * direction, rig.lower[:, None], rig.upper[:, None]) * direction, keys
+
+
+def _direction(rig: Rig) -> np.ndarray:
+    """Each channel's direction (+1 / −1) as a column (C, 1)."""
+    return np.array([ch.direction for ch in rig.channels], dtype=float)[:, None]
+
+
+def _servo_track(rig: Rig, times: np.ndarray, z: np.ndarray, zo: np.ndarray,
+                 keys: list[Keys], dt: float, clamped: np.ndarray, kind: str) -> ServoTrack:
+    """The servo track of oriented planned positions ``zo`` planned from ``z`` (both
+    (C, T)), with its report (``clamped``: desired samples outside the limits per channel)
+    and ``z`` kept as its desired path."""
+    direction = _direction(rig)
+    span = rig.upper - rig.lower
     reports = {ch.name: _report_channel(ch.name, ch.units, z[c], zo[c], keys[c],
                                         float(span[c]), dt, float(direction[c, 0]),
                                         int(clamped[c]))
                for c, ch in enumerate(rig.channels)}
-    return ServoTrack(track.times.copy(), np.ascontiguousarray(values.T), rig.names,
-                      TargetReport("lookahead" if lookahead else "clip", reports),
+    return ServoTrack(np.asarray(times, float).copy(), np.ascontiguousarray((zo * direction).T),
+                      rig.names, TargetReport(kind, reports),
                       tuple(c.units for c in rig.channels),
                       desired=np.ascontiguousarray((z * direction).T))
+
+
+def targets(rig: Rig, track: Track, *, lookahead: bool = True,
+            prominence: float = KEY_PROMINENCE, speed: float = 1.0) -> ServoTrack:
+    """Servo targets ``(T, C)`` for ``track`` on ``rig``; see the module docstring.
+    ``speed`` (0 < speed <= 1): plan at that fraction of the rig's slew limits (for a bus
+    that carries only that much, see :func:`slowed`)."""
+    _check_speed(speed)
+    raw = _desired_ct(rig, _sources_ct(rig, track))
+    lo, hi = rig.lower[:, None], rig.upper[:, None]
+    clamped = np.count_nonzero((raw < lo) | (raw > hi), axis=1)
+    z = np.clip(raw, lo, hi) * _direction(rig)
+    dt = 1.0 / track.rate if len(track) > 1 else 0.0
+    zo, keys = _plan(rig, z, dt, speed, lookahead, prominence)
+    return _servo_track(rig, track.times, z, zo, keys, dt, clamped,
+                        "lookahead" if lookahead else "clip")
 
 
 def slowed(rig: Rig, servo_track: ServoTrack, speed: float) -> ServoTrack:
@@ -375,23 +401,23 @@ def slowed(rig: Rig, servo_track: ServoTrack, speed: float) -> ServoTrack:
     more). For a bus that can carry only that much: the streamer proves each goal arrived
     before the next may move, and the proof's round trip is time no step may use. Planned
     from the track's ``desired`` positions when it has them (as :func:`targets` at that
-    speed), else from its values; the track itself when no channel moves faster than that
-    anyway."""
-    if not 0.0 < speed <= 1.0:
-        raise ValueError(f"speed must be in (0, 1], got {speed!r}")
+    speed, its report too), else from its values (the report kept); the track itself when
+    no channel moves faster than that anyway."""
+    _check_speed(speed)
     if len(servo_track) < 2 or speed >= 1.0:
         return servo_track
     dt = 1.0 / servo_track.rate
-    vmax = rig.max_velocity * speed
-    direction = np.array([ch.direction for ch in rig.channels], dtype=float)[:, None]
-    if not (np.abs(np.diff(servo_track.values, axis=0)).max(axis=0) > vmax * dt).any():
+    if not (np.abs(np.diff(servo_track.values, axis=0)).max(axis=0)
+            > rig.max_velocity * speed * dt).any():
         return servo_track
-    src = servo_track.values if servo_track.desired is None else servo_track.desired
-    z = np.ascontiguousarray(src.T) * direction
-    out, _ = plan_lookahead(z, dt, vmax, rig.max_acceleration,
-                            [c.keep for c in rig.channels],
-                            KEY_PROMINENCE * (rig.upper - rig.lower))
-    values = np.clip(out * direction, rig.lower[:, None], rig.upper[:, None])
-    return ServoTrack(servo_track.times, np.ascontiguousarray(values.T),
-                      servo_track.channels, servo_track.report, servo_track.units,
-                      servo_track.desired)
+    stored = servo_track.desired is None
+    src = servo_track.values if stored else servo_track.desired
+    z = np.ascontiguousarray(src.T) * _direction(rig)
+    zo, keys = _plan(rig, z, dt, speed, True, KEY_PROMINENCE)
+    if stored:
+        return ServoTrack(servo_track.times, np.ascontiguousarray((zo * _direction(rig)).T),
+                          servo_track.channels, servo_track.report, servo_track.units)
+    clamped = np.array([servo_track.report[n].clamped if n in servo_track.report.channels
+                        else 0 for n in rig.names])
+    return _servo_track(rig, servo_track.times, z, zo, keys, dt, clamped,
+                        servo_track.report.method)

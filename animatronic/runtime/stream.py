@@ -56,8 +56,7 @@ IDLE_TELEMETRY_EVERY = 5
 START_READS = 5
 #: The line is re-planned at the speed the bus can prove: the part of a frame left after
 #: the read-back that proves the last goal (this many times its median of the last
-#: READ_COSTS reads, plus the goal's write), never below MIN_SPEED; below SLOW_NOTE the
-#: user is told.
+#: READ_COSTS reads, plus the goal's write); below SLOW_NOTE the user is told.
 PROOF_MARGIN = 1.25
 READ_COSTS = 8
 #: ... only when that is below this: above, the full-speed plan loses a step's tick here
@@ -68,7 +67,6 @@ READ_COSTS = 8
 REPLAN_BELOW = 0.75
 #: A read that takes more than this share of a frame is not forced between two frames.
 FITS_FRAME = 0.8
-MIN_SPEED = 0.2
 SLOW_NOTE = 0.7
 #: Frame rates the streamer runs at [Hz]: below 1 a mouth cannot follow speech; above 1000
 #: the sleep between frames is shorter than the OS timer's slack.
@@ -248,14 +246,14 @@ class Streamer:
                 or self.cfg.follow):
             return
         dead = PROOF_MARGIN * float(np.median(self._read_costs)) + self._write_cost
-        speed = min(1.0, max(MIN_SPEED, 1.0 - dead / self.period))
-        if speed >= REPLAN_BELOW:
-            return  # a quick bus: the clamp trims the odd step by a tick at most
         if dead >= FITS_FRAME * self.period:
             # a read takes (nearly) a whole frame: no speed is provable every frame; the
             # plan stays, the clamp does what it can, and the user is told
             self._say_slow(dead, "hardly moves: each goal waits for a read-back")
             return
+        speed = 1.0 - dead / self.period
+        if speed >= REPLAN_BELOW:
+            return  # a quick bus: the clamp trims the odd step by a tick at most
         self.log.speed = speed
         track = slowed(self.rig, self.track, speed)
         if track is not self.track:
@@ -402,8 +400,9 @@ class Streamer:
             try:
                 self._send(target, deadline, audio=a)
                 frame += 1
+                # (the next frame's target matters only after a goal that held still)
                 self._after_send(frame, deadline + self.period,
-                                 self.ahead.sample(a + self.period))
+                                 None if self._moved else self.ahead.sample(a + self.period))
             except PortLost as e:
                 self._reconnect(e)
                 deadline = time.monotonic()
@@ -623,7 +622,9 @@ class Streamer:
         that will (``upcoming``: its target, when known), so the next step is proven before
         its deadline and its slew budget counts from just after this frame, not from a
         read made at the last moment before it; else every ``telemetry_every``-th frame."""
-        if self._moved or (upcoming is not None and self._moves(upcoming)):
+        # (an upcoming target is known only roughly, at the next frame's nominal time: one
+        # within half the still step of moving counts as moving)
+        if self._moved or (upcoming is not None and self._moves(upcoming, 0.5 * STILL_STEP)):
             # even when it does not fit before the next deadline: that frame needs it, and
             # made inside it the read would delay it and the one after (a frame late by a
             # read leaves too little time for its own read after it), and leave its step
@@ -633,10 +634,10 @@ class Streamer:
         elif count % self.cfg.telemetry_every == 0:
             self._telemetry(next_deadline)
 
-    def _moves(self, target: np.ndarray) -> bool:
-        """Whether sending ``target`` would move a servo (by STILL_STEP or more)."""
+    def _moves(self, target: np.ndarray, still: float = STILL_STEP) -> bool:
+        """Whether sending ``target`` would move a servo (by ``still`` or more)."""
         step = np.abs(np.asarray(target, dtype=float) - self.prev)[self.bus.enabled]
-        return bool(np.any(step >= STILL_STEP))
+        return bool(np.any(step >= still))
 
     def _prove(self) -> bool:
         """Make sure the last goal sent has reached the servos: a read after it whose

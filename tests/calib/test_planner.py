@@ -160,7 +160,14 @@ def test_slowed_plans_again_from_the_desired_path_at_a_fraction_of_the_slew():
     full = targets(rig, track)
     assert full.desired is not None and full.desired.shape == full.values.shape
     slow = slowed(rig, full, 0.6)
-    np.testing.assert_allclose(slow.values, targets(rig, track, speed=0.6).values, atol=1e-9)
+    direct = targets(rig, track, speed=0.6)
+    np.testing.assert_allclose(slow.values, direct.values, atol=1e-9)
+    # its report is of the slower plan (what the poses got), as planning at that speed says
+    rs, rd = slow.report["jaw_open"], direct.report["jaw_open"]
+    assert slow.report.method == "lookahead" and rs.n_keys == rd.n_keys >= len(onsets)
+    np.testing.assert_allclose(rs.key_achieved, rd.key_achieved, atol=1e-9)
+    np.testing.assert_allclose(rs.time_miss, rd.time_miss, atol=1e-12)
+    assert slow.report is not full.report
     dt = 1.0 / full.rate
     step = np.abs(np.diff(slow.values, axis=0))
     assert np.all(step <= 0.6 * rig.max_velocity * dt * (1 + 1e-9) + 1e-9)
