@@ -27,6 +27,9 @@ from .clock import AudioClock, DacClock, MonotonicClock
 
 #: Frames per block of the virtual card (≈ 11.6 ms at 22050 Hz), like a real card's period.
 VIRTUAL_BLOCK = 256
+#: Silence a sound device plays after the last sample, on top of its latency, before it
+#: stops (a stopping stream drops what its buffers still hold) [s].
+TAIL_S = 0.02
 
 
 class AudioUnavailable(InputError):
@@ -49,6 +52,11 @@ class AudioOutput(abc.ABC):
         self.played: list[tuple[int, float]] = []
         self._done = threading.Event()
         self._pos = 0
+        # silence played inside the sound, while a feed ran dry: the device's [frames],
+        # the virtual card's [s] (neither is audio time, nor moves when the first sample
+        # played)
+        self._dry, self._dry_s = 0, 0.0
+        self._tail = 0  # frames of silence played after the last sample
         # what was fed: _buf[:_n] (capacity doubles, so feeding clause by clause is linear);
         # the playing thread reads _n before _buf, feed() writes _buf before _n
         self._buf = np.zeros(0, dtype=np.float32)
@@ -73,14 +81,16 @@ class AudioOutput(abc.ABC):
 
     @property
     def start_monotonic(self) -> float:
-        """``time.monotonic()`` at which the first sample played (or will play)."""
-        return self.clock.to_monotonic(0.0)
+        """``time.monotonic()`` at which the first sample played (or will play); silence
+        played while a feed ran dry does not move it."""
+        return self.clock.to_monotonic(0.0) - self._dry_s
 
     def _load(self, samples: np.ndarray) -> None:
         """Start afresh with ``samples`` (and nothing more to come)."""
         self._buf = np.zeros(0, dtype=np.float32)
         self._n = 0
         self._pos = 0
+        self._dry, self._dry_s, self._tail = 0, 0.0, 0
         self._done.clear()
         self.played = []
         self.feed(samples)
@@ -194,6 +204,8 @@ class VirtualSoundCard(AudioOutput):
                 if late > 0:
                     t0 += late
                     self.clock.t0 = t0
+                    if frame:  # silence after the first sample: not when that one played
+                        self._dry_s += late
                 continue
             deadline = t0 + frame / self.sample_rate
             delay = deadline - time.monotonic()
@@ -242,6 +254,8 @@ class SoundDeviceOutput(AudioOutput):
         self.name = f"sound device {info['name']!r}"
         self._closed_offset: float | None = None  # stream time − monotonic, once closed
         self.clock = DacClock(self.sample_rate, self._stream_time)
+        # silence after the last sample before the stream stops: its latency and a block
+        self._tail_frames = int((self.stream.latency + TAIL_S) * sample_rate)
 
     def _stream_time(self) -> float:
         """The stream's clock (``stream.time``; CLOCK_REALTIME on Linux's PortAudio).
@@ -253,15 +267,28 @@ class SoundDeviceOutput(AudioOutput):
     def _callback(self, outdata: np.ndarray, frames: int, t: Any, status: Any) -> None:
         pos = self._pos
         n = self._n  # (read before the buffer: feed() replaces the buffer first)
-        self.clock.anchor(t.outputBufferDacTime or t.currentTime, pos)
+        dry = self._dry
+        if pos < n or not self._final:  # (not in the silence after the end)
+            self.clock.anchor(t.outputBufferDacTime or t.currentTime, pos, dry)
         chunk = self._buf[pos:min(pos + frames, n)]
         k = chunk.size
         outdata[:k, 0] = chunk
         if k < frames:
             outdata[k:, 0] = 0.0  # the end, or (clause by clause) the next not fed yet
+            if pos + k and not self._final:  # silence inside the sound, not before it
+                self._dry = dry + frames - k
         self._pos = pos + k
         if k < frames and self._final:
-            raise self._sd.CallbackStop
+            # the stream's own buffers still hold the end of the sound, and a stream
+            # that stops drops what they hold (~40 ms on ALSA's PulseAudio plugin): it
+            # stops only after that much silence has followed the last sample
+            self._tail += frames - k
+            if self._tail >= self._tail_frames:
+                raise self._sd.CallbackStop
+
+    @property
+    def start_monotonic(self) -> float:
+        return self.clock.first_sample_monotonic()
 
     def _fed(self) -> None:
         self.clock.total_frames = self._n  # the clock stops at the last sample fed

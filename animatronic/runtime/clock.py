@@ -45,13 +45,15 @@ class DacClock:
         self.sample_rate = float(sample_rate)
         self._stream_time = stream_time
         self.total_frames = total_frames
-        # (dac_time, frame_index); one tuple so a reader never sees half an update.
-        self._anchor: tuple[float, int] | None = None
+        # (dac_time, frame_index, dry_frames); one tuple so a reader never sees half an
+        # update.
+        self._anchor: tuple[float, int, int] | None = None
 
-    def anchor(self, dac_time: float, frame_index: int) -> None:
+    def anchor(self, dac_time: float, frame_index: int, dry_frames: int = 0) -> None:
         """Called from the audio callback: buffer starting at ``frame_index`` plays at
-        ``dac_time`` (stream clock). Cheap: one tuple store, no allocation of note."""
-        self._anchor = (float(dac_time), int(frame_index))
+        ``dac_time`` (stream clock); ``dry_frames``: silence the device played between the
+        first frame and this one (a feed that came late). Cheap: one tuple store."""
+        self._anchor = (float(dac_time), int(frame_index), int(dry_frames))
 
     @property
     def started(self) -> bool:
@@ -61,13 +63,22 @@ class DacClock:
         a = self._anchor
         if a is None:
             return 0.0
-        dac, frame = a
+        dac, frame, _ = a
         pos = frame + (self._stream_time() - dac) * self.sample_rate
         if self.total_frames is not None:
             pos = min(pos, float(self.total_frames))
         return max(0.0, pos / self.sample_rate)
 
     def to_monotonic(self, audio_time: float) -> float:
+        """When audio time ``audio_time`` plays (from now on) on ``time.monotonic()``."""
+        return self._mapped(audio_time, first=False)
+
+    def first_sample_monotonic(self) -> float:
+        """When the first frame played on ``time.monotonic()``: the silence the device
+        played since (a feed that ran dry) is not audio time, so it comes off."""
+        return self._mapped(0.0, first=True)
+
+    def _mapped(self, audio_time: float, first: bool) -> float:
         # Read both clocks as close together as possible and map by their difference.
         m0 = time.monotonic()
         a = self._anchor
@@ -76,9 +87,10 @@ class DacClock:
         mono = 0.5 * (m0 + m1)
         if a is None:
             return mono + audio_time
-        dac, frame = a
+        dac, frame, dry = a
         # stream time at which audio_time plays, then shift onto monotonic.
-        st_at = dac + (audio_time * self.sample_rate - frame) / self.sample_rate
+        st_at = dac + (audio_time * self.sample_rate - frame - (dry if first else 0)
+                       ) / self.sample_rate
         return mono + (st_at - st)
 
 

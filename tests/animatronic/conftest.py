@@ -135,6 +135,11 @@ def sound_stack() -> SoundStack:
                     f"{e}", pytrace=False)
 
 
+#: Blocks on each side whose times set a capture sample's time (a lost block then shifts
+#: only the samples after it; 10 blocks ≈ 0.1 s).
+BLOCKS_AROUND = 10
+
+
 class MonitorCapture:
     """What reached the "speaker", timestamped: a low-latency PortAudio input stream on
     the sink's monitor. Its ADC times share PortAudio's clock with the output's DAC times;
@@ -174,8 +179,19 @@ class MonitorCapture:
         # each block's ADC time less its offset in the capture: the time of sample 0. The
         # first few blocks' ADC times are up to 8 ms early (start-up, like the output's
         # prefill); the median over hundreds of blocks ignores them.
-        self.t0 = float(np.median(adc[ok] - first[ok] / self.rate) + np.median(offs))
+        zero = adc[ok] - first[ok] / self.rate + np.median(offs)
+        self.t0 = float(np.median(zero))
+        # ... and where a block was lost (an overflow on a busy machine), the samples after
+        # it are later than their index says: each block's own time of sample 0 is the
+        # median over the blocks around it, so a lost block shifts only what follows it
+        self._first, self._zero = first[ok], zero
         self.samples = np.concatenate([b for _, b in self._blocks])
+
+    def time_of(self, k: int) -> float:
+        """The monotonic time of capture sample ``k``, from the blocks around it."""
+        i = int(np.searchsorted(self._first, k, side="right")) - 1
+        lo, hi = max(0, i - BLOCKS_AROUND), min(self._zero.size, i + BLOCKS_AROUND + 1)
+        return float(np.median(self._zero[lo:hi])) + k / self.rate
 
     def locate(self, ref: np.ndarray, envelope: bool = False) -> tuple[float, float]:
         """Where ``ref`` is in the capture: (monotonic time of its first sample, normalised
@@ -196,9 +212,14 @@ class MonitorCapture:
         num = correlate(x, ref, mode="valid", method="fft")
         c1, c2 = np.cumsum(np.r_[0.0, x]), np.cumsum(np.r_[0.0, x * x])
         s1, s2 = c1[n:] - c1[:-n], c2[n:] - c2[:-n]
-        rho = num / np.sqrt(np.maximum(s2 - s1 * s1 / n, 1e-30) * (ref @ ref) + 1e-30)
+        var, energy = s2 - s1 * s1 / n, float(ref @ ref)
+        # a stretch of (digital) silence has no variance: its ratio is rounding noise over
+        # nothing and can come out above 1; a stretch with less than a thousandth of the
+        # reference's energy is not where the reference is
+        quiet = var < 1e-3 * energy
+        rho = np.where(quiet, 0.0, num / np.sqrt(np.maximum(var, 1e-30) * energy + 1e-30))
         k = int(np.argmax(rho))
-        return self.t0 + k / self.rate, float(rho[k])
+        return self.time_of(k), float(rho[k])
 
 
 @pytest.fixture(scope="session")

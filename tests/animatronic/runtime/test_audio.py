@@ -47,6 +47,35 @@ def test_virtual_card_stop_freezes_clock():
     assert card.done()
 
 
+def test_virtual_card_that_runs_dry_keeps_when_its_first_sample_played():
+    """Fed part by part (live), the card pauses while nothing is fed; its clock pauses
+    with it, but its start stays when sample 0 played."""
+    sr = 8000
+    card = VirtualSoundCard(sr)
+    card.feed(np.zeros(sr // 10, dtype=np.float32))  # 0.1 s
+    card.start()
+    time.sleep(0.25)  # it ran dry for ~0.15 s
+    card.feed(np.zeros(sr // 10, dtype=np.float32))
+    card.end_of_input()
+    assert card.wait(2.0)
+    (f0, m0), last = card.played[0], card.played[-1]
+    assert f0 == 0 and card.start_monotonic == pytest.approx(m0, abs=0.002)
+    # the second part played after the pause: later than the clock's audio time says
+    assert last[1] - m0 >= last[0] / sr + 0.1
+    card.close()
+
+
+def test_dac_clock_start_is_before_the_silence_of_a_feed_that_ran_dry():
+    stream_t = [10.0]
+    clock = DacClock(1000, lambda: stream_t[0])
+    clock.anchor(dac_time=10.02, frame_index=0)  # sample 0 plays at 10.02
+    # 300 frames played, then 200 frames of silence (nothing fed), then more
+    clock.anchor(dac_time=10.02 + 0.5, frame_index=300, dry_frames=200)
+    # audio time 0.3 plays at the anchor; the first sample 0.5 s before it, not 0.3 s
+    assert clock.to_monotonic(0.3) - clock.first_sample_monotonic() == pytest.approx(
+        0.5, abs=1e-4)  # (each read maps the clocks afresh)
+
+
 class _Unloadable(importlib.abc.MetaPathFinder):
     """Makes ``import sounddevice`` fail as it does on a machine without it: ``OSError``
     (the package is there, the PortAudio library is not) or ``ImportError``."""

@@ -179,4 +179,40 @@ def test_live_on_the_sound_device_speaks_each_clause_in_order(
     for e, t in zip(said, firsts, strict=True):
         err_ms = 1000.0 * (e["first_audio_t"] - t)
         print(f"live: first audio, event − monitor = {err_ms:+.2f} ms")
-        assert abs(err_ms) <= START_TOL_MS, (e, t)
+        assert abs(err_ms) <= START_TOL_MS, (err_ms, e, f"{cap.problems} capture problems")
+
+
+def test_a_fed_sound_that_runs_dry_starts_and_ends_where_it_played(
+        sound_stack, record_monitor):
+    """Clause by clause (live), the next part can come late: the device plays silence
+    until it does. The output's start is still when its first sample reached the sink
+    (not moved on by the silence it played while it waited), and the sound's last
+    samples reach the sink before the stream stops (a stopping stream drops what its
+    buffers hold)."""
+    from animatronic.runtime.audio import SoundDeviceOutput
+
+    sr = 22050
+    rng = np.random.default_rng(3)
+    first, second = (rng.uniform(-0.5, 0.5, int(0.3 * sr)).astype(np.float32)
+                     for _ in range(2))
+    with record_monitor(sr) as cap:
+        out = SoundDeviceOutput(sr, sound_stack.device)
+        out.feed(first)
+        out.start()
+        time.sleep(0.3 + 0.15)  # the first part has played; 150 ms of nothing to play
+        out.feed(second)
+        out.end_of_input()
+        assert out.wait(3.0)
+        time.sleep(0.1)
+        out.close()
+    (t1, rho1), (t2, rho2) = cap.locate(first), cap.locate(second)
+    assert min(rho1, rho2) >= SAME_SOUND, (rho1, rho2)
+    assert t2 - t1 >= 0.3 + 0.1, "the device did not run dry between the parts"
+    # the last 20 ms, where the second part put them
+    end, rho_end = cap.locate(second[-int(0.02 * sr):])
+    assert rho_end >= SAME_SOUND, f"the sound's end did not reach the sink ({rho_end:.3f})"
+    assert abs(end - (t2 + 0.28)) <= 0.001, end - t2
+    err_ms = 1000.0 * (out.start_monotonic - t1)
+    print(f"fed output: start, output − monitor = {err_ms:+.2f} ms (a gap of "
+          f"{1000 * (t2 - t1 - 0.3):.0f} ms)")
+    assert abs(err_ms) <= START_TOL_MS, err_ms
