@@ -102,6 +102,10 @@ def run(quick: bool) -> list[Row]:
                             spin["jitter"]["p99_ms"], "SDK default timeout=0"))
             rows.append(Row(name, f"frames dropped ({tag})", ours["dropped"], "frames",
                             spin["dropped"], "SDK default timeout=0"))
+            # (a goal every 2nd frame when the bus's read-backs take most of each frame)
+            rows.append(Row(name, f"frames streamed per s ({tag})",
+                            ours["streamed"] / utt.duration, "1/s",
+                            spin["streamed"] / utt.duration, "SDK default timeout=0"))
             rows.append(Row(name, f"planned speed, of the slew limits ({tag})",
                             ours["speed"], "", spin["speed"], "SDK default timeout=0"))
             o = ours["offset"]

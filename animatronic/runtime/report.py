@@ -372,7 +372,10 @@ def build_report(*, log: RunLog, rig: Rig, servo_track: ServoTrack, audio_start:
         "rig": {"name": rig.name, "hash": rig.hash},
         "audio": {"output": audio_name, "start_monotonic": round(audio_start, 6),
                   "duration_s": round(audio_duration, 4)},
-        "frames": {"rate_hz": rate, "sent": log.frames_sent, "streamed": len(streamed),
+        # (rate_hz: the frames streamed per second; below the asked rate when the bus's
+        # read-backs took most of each frame)
+        "frames": {"rate_hz": rate / log.goal_every, "asked_rate_hz": rate,
+                   "sent": log.frames_sent, "streamed": len(streamed),
                    "dropped": log.frames_dropped,
                    # the fraction of the slew limits the line was planned at for the bus
                    "planned_speed": round(float(log.speed), 3)},

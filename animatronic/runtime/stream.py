@@ -67,6 +67,9 @@ READ_COSTS = 8
 REPLAN_BELOW = 0.75
 #: A read that takes more than this share of a frame is not forced between two frames.
 FITS_FRAME = 0.8
+#: When the proof leaves less than this of the slew limits (the read is more than half of
+#: each frame, and less than FITS_FRAME of it), goals move every 2nd frame instead.
+TWO_FRAMES_BELOW = 0.5
 SLOW_NOTE = 0.7
 #: Frame rates the streamer runs at [Hz]: below 1 a mouth cannot follow speech; above 1000
 #: the sleep between frames is shorter than the OS timer's slack.
@@ -134,6 +137,9 @@ class RunLog:
     end_reason: str = ""
     #: the fraction of the slew limits the line was planned at for this bus (1: all)
     speed: float = 1.0
+    #: a goal every this many frames of the asked rate (2: the bus's read-backs take most
+    #: of each frame, and half the rate keeps more of the slew limits)
+    goal_every: int = 1
     neutral_reached: bool = False
     torque_released: bool = False
 
@@ -252,17 +258,38 @@ class Streamer:
             self._say_slow(dead, "hardly moves: each goal waits for a read-back")
             return
         speed = 1.0 - dead / self.period
+        every = ""
+        if speed < TWO_FRAMES_BELOW:
+            # the read is most of each frame: a goal every other frame keeps more of its
+            # time for the step than a goal every frame keeps of its own (a 5 ms frame
+            # with a 3 ms read: 70 % of the slew limits at half the rate, against 40 %).
+            # A servo that follows its goals at the slew limit reaches each one a goal
+            # interval after it left: one frame more than the rig's latency (measured at
+            # the asked rate) holds, so the goals lead by one frame more
+            self.log.goal_every = 2
+            self.lead = self.lead + self.period
+            self.log.lead_s = self.lead.copy()
+            self.ahead = self.track.shifted(self.lead)
+            self.period *= 2
+            speed = 1.0 - dead / self.period
+            every = (f"moves every 2nd frame ({self.cfg.rate / 2:g} Hz, not "
+                     f"{self.cfg.rate:g}), at ")
+            if speed >= REPLAN_BELOW:
+                self._say_slow(dead, f"{every}the full slew limits", 0.5 * self.period)
+                return
         if speed >= REPLAN_BELOW:
             return  # a quick bus: the clamp trims the odd step by a tick at most
         self.log.speed = speed
         track = slowed(self.rig, self.track, speed)
         if track is not self.track:
             self.track, self.ahead = track, track.shifted(self.lead)
-        if speed < SLOW_NOTE:
-            self._say_slow(dead, f"moves at {100 * speed:.0f} % of the slew limits")
+        if speed < SLOW_NOTE or every:
+            self._say_slow(dead, f"{every or 'moves at '}{100 * speed:.0f} % of the slew "
+                           "limits", self.period / self.log.goal_every)
 
-    def _say_slow(self, dead: float, what: str) -> None:
-        note = (f"read-backs take {1000 * dead:.1f} ms of each {1000 * self.period:g} ms "
+    def _say_slow(self, dead: float, what: str, period: float | None = None) -> None:
+        period = self.period if period is None else period
+        note = (f"read-backs take {1000 * dead:.1f} ms of each {1000 * period:g} ms "
                 f"frame: the line {what} (a lower frame rate, or a USB adapter's latency "
                 "timer at 1 ms, gives more)")
         self.log.event(note)

@@ -14,6 +14,7 @@ import subprocess
 import sys
 
 import numpy as np
+import pytest
 
 import hw_sim
 from animatronic.backends import open_bus
@@ -27,10 +28,11 @@ from .test_slew_on_wire import over_slew_steps
 TEXT = "Mama made Bob a bamboo map, and Pam bought a plum pie."
 
 
-def test_late_replies_give_a_slower_plan_that_stays_on_time(sim_rig_path, tmp_path):
-    """At 100 Hz. (At 200 Hz the read is half of each 5 ms frame: the plan drops to ~0.3
-    and a stall of the simulator's process leaves a pose late now and then — see
-    docs/benchmarks.md.)"""
+@pytest.mark.parametrize("rate", [100.0, 200.0])
+def test_late_replies_give_a_slower_plan_that_stays_on_time(sim_rig_path, tmp_path, rate):
+    """At 100 Hz a read takes ~2.5 ms of each 10 ms frame: the line is planned at ~2/3 of
+    the slew limits. At 200 Hz it would take half of each 5 ms frame (a plan at ~0.3):
+    goals move every 2nd frame instead, at 100 Hz and ~0.7, and lead by a frame more."""
     rig = load_rig(sim_rig_path)
     line = prepare_text(TEXT, rig)
     utt = line.utterance
@@ -47,7 +49,7 @@ def test_late_replies_give_a_slower_plan_that_stays_on_time(sim_rig_path, tmp_pa
         try:
             bus.connect()
             res = play_line(bus, rig, line.servo, utt.audio, utt.sample_rate, audio="none",
-                            config=StreamConfig(rate=100.0), phonemes=utt.phonemes,
+                            config=StreamConfig(rate=rate), phonemes=utt.phonemes,
                             say=said.append)
         finally:
             bus.close()
@@ -62,12 +64,20 @@ def test_late_replies_give_a_slower_plan_that_stays_on_time(sim_rig_path, tmp_pa
         goals = wire.goals_of(c.id)
         assert goals.shape[0] > 100
         assert over_slew_steps(goals, c.max_velocity).size == 0, c.name
-    # a read takes ~2.5 ms of each 10 ms frame: planned at ~2/3 of full speed, and said
-    # when under SLOW_NOTE
+    # planned at ~2/3 of full speed, and said when under SLOW_NOTE or every 2nd frame
     assert 0.4 <= log.speed < REPLAN_BELOW, log.speed
     assert r["frames"]["planned_speed"] == round(log.speed, 3)
-    told = any("of the slew limits" in s and "latency timer" in s for s in said)
-    assert told == (log.speed < SLOW_NOTE), (log.speed, said)
+    every = 2 if rate == 200.0 else 1
+    assert log.goal_every == every and r["frames"]["rate_hz"] == rate / every
+    assert r["frames"]["asked_rate_hz"] == rate
+    streamed = r["frames"]["streamed"]
+    assert 0.9 * utt.duration * rate / every <= streamed <= 1.02 * utt.duration * rate / every
+    told = [s for s in said if "of the slew limits" in s and "latency timer" in s]
+    assert bool(told) == (log.speed < SLOW_NOTE or every == 2), (log.speed, said)
+    assert all(("every 2nd frame (100 Hz, not 200)" in s) == (every == 2) for s in told)
+    if every == 2:  # a goal held two frames lags a frame more: the goals lead by that
+        lead = rig.latency_s + 0.005
+        assert np.allclose(log.lead_s, lead), (log.lead_s, lead)
     # the plan streamed is that slow, where the full-speed plan was faster ...
     jaw = rig.channel("jaw_open")
     full = np.abs(np.diff(line.servo.column("jaw_open"))).max() * line.servo.rate
