@@ -18,6 +18,7 @@ when no read-back followed the last goal, one is made first.
 from __future__ import annotations
 
 import contextlib
+import math
 import threading
 import time
 from collections.abc import Callable
@@ -68,8 +69,10 @@ REPLAN_BELOW = 0.75
 #: A read that takes more than this share of a frame is not forced between two frames.
 FITS_FRAME = 0.8
 #: When the proof leaves less than this of the slew limits (the read is more than half of
-#: each frame, and less than FITS_FRAME of it), goals move every 2nd frame instead.
-TWO_FRAMES_BELOW = 0.5
+#: each frame), goals move every N-th frame instead: the fewest frames (at most
+#: MAX_GOAL_EVERY) that leave this much; more than that and the line "hardly moves".
+MOVE_EVERY_BELOW = 0.5
+MAX_GOAL_EVERY = 4
 SLOW_NOTE = 0.7
 #: Frame rates the streamer runs at [Hz]: below 1 a mouth cannot follow speech; above 1000
 #: the sleep between frames is shorter than the OS timer's slack.
@@ -252,40 +255,43 @@ class Streamer:
                 or self.cfg.follow):
             return
         dead = PROOF_MARGIN * float(np.median(self._read_costs)) + self._write_cost
-        if dead >= FITS_FRAME * self.period:
-            # a read takes (nearly) a whole frame: no speed is provable every frame; the
-            # plan stays, the clamp does what it can, and the user is told
+        base = self.period
+        # the read is most of each frame: a goal every N-th frame keeps more of its time for
+        # the step than a goal every frame keeps of its own (a 5 ms frame with a 3 ms read:
+        # 70 % of the slew limits at half the rate, against 40 %)
+        every = 1
+        if dead > (1.0 - MOVE_EVERY_BELOW) * base:
+            every = min(MAX_GOAL_EVERY, math.ceil(dead / ((1.0 - MOVE_EVERY_BELOW) * base)))
+        if dead >= FITS_FRAME * every * base:
+            # a read takes (nearly) all of the frames a goal may wait: no speed is
+            # provable; the plan stays, the clamp does what it can, and the user is told
             self._say_slow(dead, "hardly moves: each goal waits for a read-back")
             return
-        speed = 1.0 - dead / self.period
-        every = ""
-        if speed < TWO_FRAMES_BELOW:
-            # the read is most of each frame: a goal every other frame keeps more of its
-            # time for the step than a goal every frame keeps of its own (a 5 ms frame
-            # with a 3 ms read: 70 % of the slew limits at half the rate, against 40 %).
+        what = ""
+        if every > 1:
             # A servo that follows its goals at the slew limit reaches each one a goal
-            # interval after it left: one frame more than the rig's latency (measured at
-            # the asked rate) holds, so the goals lead by one frame more
-            self.log.goal_every = 2
-            self.lead = self.lead + self.period
+            # interval after it left: the rig's latency (measured at the asked rate) holds
+            # one frame of that, so the goals lead by the other frames
+            self.log.goal_every = every
+            self.lead = self.lead + (every - 1) * base
             self.log.lead_s = self.lead.copy()
             self.ahead = self.track.shifted(self.lead)
-            self.period *= 2
-            speed = 1.0 - dead / self.period
-            every = (f"moves every 2nd frame ({self.cfg.rate / 2:g} Hz, not "
-                     f"{self.cfg.rate:g}), at ")
-            if speed >= REPLAN_BELOW:
-                self._say_slow(dead, f"{every}the full slew limits", 0.5 * self.period)
-                return
+            self.period = every * base
+            nth = {2: "2nd", 3: "3rd"}.get(every, f"{every}th")
+            what = (f"moves every {nth} frame ({self.cfg.rate / every:.3g} Hz, not "
+                    f"{self.cfg.rate:g}), at ")
+        speed = 1.0 - dead / self.period
         if speed >= REPLAN_BELOW:
+            if what:  # a quick enough bus at the lower rate
+                self._say_slow(dead, f"{what}the full slew limits", base)
             return  # a quick bus: the clamp trims the odd step by a tick at most
         self.log.speed = speed
         track = slowed(self.rig, self.track, speed)
         if track is not self.track:
             self.track, self.ahead = track, track.shifted(self.lead)
-        if speed < SLOW_NOTE or every:
-            self._say_slow(dead, f"{every or 'moves at '}{100 * speed:.0f} % of the slew "
-                           "limits", self.period / self.log.goal_every)
+        if speed < SLOW_NOTE or what:
+            self._say_slow(dead, f"{what or 'moves at '}{100 * speed:.0f} % of the slew "
+                           "limits", base)
 
     def _say_slow(self, dead: float, what: str, period: float | None = None) -> None:
         period = self.period if period is None else period
