@@ -7,8 +7,9 @@ feetech-servo-sdk, pyserial with our Firmata / SSC-32 / Mini SSC code). Replies 
 2 ms, as through a USB adapter, so that waiting for one costs what it costs on hardware.
 Each rig's lead is its own (as shipped). hw_sim delays every status packet, so a Feetech
 SYNC_READ (one status packet per servo) waits the delay once per servo, where a real adapter
-would deliver the burst in one USB transfer: its read-backs are the slowest here, and the
-streamer skips those that would make a frame late.
+would deliver the burst in one USB transfer: its read-backs are the slowest here. A bus
+whose read-back (the proof that the last goal left) takes more than half of each frame
+moves its goals every N-th frame (`frames streamed per s`), at the speed that leaves.
 """
 
 from __future__ import annotations
@@ -58,7 +59,8 @@ def _stream_once(name: str, utt, tmp: Path) -> dict:
     return {"cpu_per_s": cpu / max(wall, 1e-9), "jitter": jitter_stats(log),
             "dropped": log.frames_dropped, "errors": log.errors,
             "streamed": int(np.isfinite(log.frame_audio).sum()),
-            "reads": len(log.telemetry_t), "servos": len(rig.channels)}
+            "reads": len(log.telemetry_t), "servos": len(rig.channels),
+            "speed": log.speed}
 
 
 def run(quick: bool) -> list[Row]:
@@ -85,6 +87,11 @@ def run(quick: bool) -> list[Row]:
                         "ms"))
         rows.append(Row("backends", f"frames dropped ({RIGS[name]}, of {r['streamed']})",
                         r["dropped"], "frames"))
+        # (a bus whose read-backs take most of a frame moves its goals every N-th frame)
+        rows.append(Row("backends", f"frames streamed per s ({RIGS[name]})",
+                        r["streamed"] / utt.duration, "1/s"))
+        rows.append(Row("backends", f"planned speed, of the slew limits ({RIGS[name]})",
+                        r["speed"], ""))
         if r["errors"]:
             print(f"[bench] backends {name} errors: {r['errors'][:3]}", file=sys.stderr)
     return rows
