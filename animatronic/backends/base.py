@@ -150,12 +150,18 @@ class Bus(abc.ABC):
         """Present positions ``(C,)`` in servo units (NaN for a channel that did not answer)."""
         return self.read_status(errors=False).positions
 
-    def read_status(self, errors: bool = True, positions: bool = True) -> Telemetry:
+    def read_status(self, errors: bool = True, positions: bool = True,
+                    only: int | None = None) -> Telemetry:
         """Present positions and/or the hardware-error status of each servo (one group
-        read each; what is not read is NaN / 0)."""
+        read each; what is not read is NaN / 0). ``only``: of that channel alone — its
+        reply still proves that every goal written before it has left (one port carries
+        them in order), for one round trip where a bus asks each servo in turn."""
         with self.lock:
             self._require_open()
-            return self._read_status(self.enabled.copy(), errors, positions)
+            mask = self.enabled.copy()
+            if only is not None:
+                mask &= np.arange(mask.size) == only
+            return self._read_status(mask, errors, positions)
 
     def torque(self, on: bool, channels: Sequence[int] | None = None) -> None:
         """Torque on/off for all channels (or the given indices)."""

@@ -73,6 +73,10 @@ FITS_FRAME = 0.8
 #: MAX_GOAL_EVERY) that leave this much; more than that and the line "hardly moves".
 MOVE_EVERY_BELOW = 0.5
 MAX_GOAL_EVERY = 4
+#: ... but first, where a read of one servo costs less than this share of a read of all
+#: (a bus that asks each servo in turn), each read-back asks one servo, in turn: any reply
+#: after a goal proves it left (one port carries them in order).
+ONE_SERVO_GAIN = 0.7
 SLOW_NOTE = 0.7
 #: Frame rates the streamer runs at [Hz]: below 1 a mouth cannot follow speech; above 1000
 #: the sleep between frames is shorter than the OS timer's slack.
@@ -207,6 +211,8 @@ class Streamer:
         self.policy = rig.safety.on_hardware_error
         self._tel_cost = 0.002  # running estimate of one read-back [s]
         self._read_costs: list[float] = []  # the last few good read-backs [s]
+        self._rotate = False  # each read-back asks one servo, in turn (a slow bus)
+        self._turn = 0
         self._write_cost = 0.0  # the last goal write [s]
         self._tel_count = 0
         self._silent = np.zeros(len(bus.names), dtype=int)
@@ -256,6 +262,14 @@ class Streamer:
             return
         dead = PROOF_MARGIN * float(np.median(self._read_costs)) + self._write_cost
         base = self.period
+        if dead > (1.0 - MOVE_EVERY_BELOW) * base and self.bus.enabled.sum() > 1:
+            # a read of every servo is most of a frame: where a read of one is much less
+            # (a bus that asks each servo in turn), each read-back asks one servo, in turn
+            one = self._one_read_cost()
+            if one is not None and PROOF_MARGIN * one + self._write_cost < ONE_SERVO_GAIN * dead:
+                self._rotate = True
+                dead = PROOF_MARGIN * one + self._write_cost
+                self.log.event("each read-back asks one servo, in turn")
         # the read is most of each frame: a goal every N-th frame keeps more of its time for
         # the step than a goal every frame keeps of its own (a 5 ms frame with a 3 ms read:
         # 70 % of the slew limits at half the rate, against 40 %)
@@ -293,9 +307,24 @@ class Streamer:
             self._say_slow(dead, f"{what or 'moves at '}{100 * speed:.0f} % of the slew "
                            "limits", base)
 
+    def _one_read_cost(self) -> float | None:
+        """What a read-back of one servo (the first enabled) costs [s]: the median of two
+        (each proves the last goal, as any reply after it does); None if neither answered."""
+        k = int(np.flatnonzero(self.bus.enabled)[0])
+        costs = []
+        for _ in range(2):
+            t0 = time.monotonic()
+            tel = self.bus.read_status(errors=False, only=k)
+            t1 = time.monotonic()
+            if tel.ok:
+                costs.append(t1 - t0)
+                self._proven_at(t1)
+        return float(np.median(costs)) if costs else None
+
     def _say_slow(self, dead: float, what: str, period: float | None = None) -> None:
         period = self.period if period is None else period
-        note = (f"read-backs take {1000 * dead:.1f} ms of each {1000 * period:g} ms "
+        each = " (one servo each, in turn)" if self._rotate else ""
+        note = (f"read-backs{each} take {1000 * dead:.1f} ms of each {1000 * period:g} ms "
                 f"frame: the line {what} (a lower frame rate, or a USB adapter's latency "
                 "timer at 1 ms, gives more)")
         self.log.event(note)
@@ -723,8 +752,16 @@ class Streamer:
         """One group read (the hardware-error status if ``errors``, else positions): logs
         the positions, proves the last goal arrived, and stops a servo that is silent for
         SILENT_ROUNDS reads or reports a hardware error. True when the read answered."""
+        read = self.bus.enabled
+        only = None
+        if self._rotate:  # one servo per read-back, in turn (see _fit_to_bus)
+            on = np.flatnonzero(read)
+            if on.size:
+                only = int(on[self._turn % on.size])
+                self._turn += 1
+                read = read & (np.arange(read.size) == only)
         t0 = time.monotonic()
-        tel = self.bus.read_status(errors=errors, positions=not errors)
+        tel = self.bus.read_status(errors=errors, positions=not errors, only=only)
         log = self.log
         if tel.ok:
             # only a good read sets the budget: a failed one (pings for a silent servo,
@@ -740,12 +777,13 @@ class Streamer:
             log.telemetry_misses += 1
         # A servo is gone after SILENT_ROUNDS read-backs in a row without an answer (one
         # lost packet on a noisy bus is not a fault); a hardware error counts at once.
-        silent = (tel.errors < 0) & self.bus.enabled
-        if not silent.any() and not self._silent.any() and not (tel.errors > 0).any():
-            return tel.ok  # every servo answered, none in fault: nothing to count
+        # (counted for the servos this read asked: one, in turn, on a slow bus)
+        silent = (tel.errors < 0) & read
+        if not silent.any() and not self._silent[read].any() and not (tel.errors > 0).any():
+            return tel.ok  # every servo asked answered, none in fault: nothing to count
         now = time.monotonic()
         self._silent_since = np.where(silent & (self._silent == 0), now, self._silent_since)
-        self._silent = np.where(silent, self._silent + 1, 0)
+        self._silent = np.where(read, np.where(silent, self._silent + 1, 0), self._silent)
         gone = (self._silent >= SILENT_ROUNDS) & (now - self._silent_since >= SILENT_S)
         if self.bus.enabled.any() and gone[self.bus.enabled].all():
             # every servo silent at once (a hobby controller answers for all its channels

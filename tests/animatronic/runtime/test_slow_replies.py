@@ -29,14 +29,15 @@ from .test_slew_on_wire import over_slew_steps
 TEXT = "Mama made Bob a bamboo map, and Pam bought a plum pie."
 
 
-def run_on_a_slow_bus(rig_path, tmp_path, rate: float, delay_s: float):
+def run_on_a_slow_bus(rig_path, tmp_path, rate: float, delay_s: float, more: str = ""):
     """The line said at ``rate`` on hw_sim in its own process, every reply ``delay_s``
-    late: (rig, prepared line, play_line's result, what the user was told, the wire)."""
+    late (and ``more`` of a fault script): (rig, prepared line, play_line's result, what
+    the user was told, the wire)."""
     rig = load_rig(rig_path)
     line = prepare_text(TEXT, rig)
     utt = line.utterance
     faults, rec = tmp_path / "adapter.toml", tmp_path / "wire.npz"
-    faults.write_text(f"delay_s = {delay_s}\n", encoding="utf-8")
+    faults.write_text(f"delay_s = {delay_s}\n{more}", encoding="utf-8")
     proc = subprocess.Popen([sys.executable, "-m", "animatronic", "sim", "--rig",
                              str(rig_path), "--faults", str(faults), "--record", str(rec)],
                             stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
@@ -98,28 +99,58 @@ def test_late_replies_give_a_slower_plan_that_stays_on_time(sim_rig_path, tmp_pa
     assert r["jitter"]["p99_ms"] <= 2.0, r["jitter"]
 
 
-def test_a_read_that_takes_most_of_a_frame_moves_the_goals_every_third_frame(tmp_path):
+def test_a_read_of_every_servo_that_takes_most_of_a_frame_asks_one_servo_in_turn(tmp_path):
     """hw_sim's Maestro with replies 3 ms late: three Get Position round trips make a read
-    of ~11 ms, more than a 10 ms frame. Goals move every 3rd frame (33 Hz), planned at
-    about half the slew limits, instead of waiting a read each and hardly moving; the
-    line ends at neutral with its pulses off, nothing on the wire over the slew limit."""
+    of ~11 ms, more than a 10 ms frame (a goal each frame could hardly move). Any reply
+    after a goal proves it left, so each read-back asks one servo, in turn: ~4 ms, and the
+    line streams at 100 Hz at about half the slew limits; it ends at neutral with its
+    pulses off, nothing on the wire over the slew limit."""
     rig_path = shipped_rig_path("maestro-skull")
     rig, line, res, said, wire = run_on_a_slow_bus(rig_path, tmp_path, 100.0, 0.003)
     r, log = res.report, res.log
     assert res.code == 0, r["errors"]
-    assert log.goal_every == 3, (log.goal_every, said)
-    assert r["frames"]["rate_hz"] == pytest.approx(100.0 / 3)
+    assert "each read-back asks one servo, in turn" in [e for _, e in log.events]
+    assert log.goal_every == 1 and r["frames"]["rate_hz"] == 100.0
     assert 0.4 <= log.speed < REPLAN_BELOW, log.speed
-    assert any("every 3rd frame (33.3 Hz, not 100)" in s for s in said), said
+    assert any("one servo each" in s and "latency timer" in s for s in said), said
     assert r["end"] == {"reason": "end of line", "neutral_reached": True,
                         "torque_released": True}
     for c in rig.channels:  # (on the wire in quarter-µs; 0 = pulses off, at the end)
         goals = wire.goals_of(c.id)
         goals = goals[goals[:, 1] > 0]
-        assert goals.shape[0] > 30
+        assert goals.shape[0] > 100
         assert over_slew_steps(goals, 4.0 * c.max_velocity).size == 0, c.name
+    # each servo was asked in turn, a third of the reads each
+    pos = np.vstack(log.telemetry_pos)
+    asked = np.isfinite(pos).sum(axis=0)
+    assert asked.min() >= 0.25 * pos.shape[0] and asked.sum() <= pos.shape[0] + 2, asked
     # and it moves: the jaw opens to most of what the full-speed plan asks
-    jaw = rig.channels[0]
     sent = np.array([g[0] for g in log.frame_goals])
     want = line.servo.values[:, 0]
-    assert np.ptp(sent) >= 0.7 * np.ptp(want), (np.ptp(sent), np.ptp(want), jaw.name)
+    assert np.ptp(sent) >= 0.7 * np.ptp(want), (np.ptp(sent), np.ptp(want))
+
+
+def test_a_servo_unplugged_while_asked_in_turn_is_found_and_the_mouth_stops_safe(tmp_path):
+    """Feetech bus servos, replies 2 ms late (each read-back asks one servo, in turn): a
+    servo unplugged mid-line is found silent in its own turns and stopped, and the rig's
+    policy (stop_all) ends the line at neutral with torque off."""
+    rig_path = shipped_rig_path("feetech-mouth")
+    gone = 3
+    rig, line, res, _said, wire = run_on_a_slow_bus(
+        rig_path, tmp_path, 100.0, 0.002,
+        f'[[event]]\nat = 4.0\nkind = "unplug"\nid = {gone}\n')  # (simulator time)
+    r, log = res.report, res.log
+    assert "each read-back asks one servo, in turn" in [e for _, e in log.events]
+    assert any(f"(id {gone}) does not answer" in e for e in log.errors), log.errors
+    assert log.end_reason == "servo fault (stop_all)", log.end_reason
+    assert res.code != 0 and r["end"]["torque_released"], r["end"]
+    # found while the line played, within its silent rounds (each a turn of 4 servos)
+    t_audio = next(t for t, e in log.events if e == "audio started")
+    t_err = next(t for t, e in log.events if "does not answer" in e)
+    assert t_audio < t_err < t_audio + 0.9 * line.utterance.duration, (t_err - t_audio)
+    for c in rig.channels:
+        goals = wire.goals_of(c.id)
+        assert over_slew_steps(goals, c.max_velocity).size == 0, c.name
+        if c.id != gone:
+            tq = wire.torque
+            assert tq[tq[:, 1] == c.id][-1, 2] == 0, f"{c.name}: torque not released"
