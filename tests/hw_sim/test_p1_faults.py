@@ -217,6 +217,8 @@ def test_recorder_and_monitor_see_every_goal(fam, tmp_path):
         assert bus.recorder.goals_of(1)[:, 1].tolist() == [c + 50, c + 150, c - 90, c + 500]
         assert bus.recorder.instructions[-1, 5] == 0  # not delivered
         wait_for(lambda: not bus.servo(1).moving())
+        # the 1 kHz grid ends up to 1 ms before the stop: stop past the motion's end
+        time.sleep(0.005)
         ph.closePort()
     path = bus.recorder.save(tmp_path / "rec.npz")
     rec = hw_sim.load(path)
