@@ -8,8 +8,9 @@ feetech-servo-sdk, pyserial with our Firmata / SSC-32 / Mini SSC code). Replies 
 Each rig's lead is its own (as shipped). hw_sim delays every status packet, so a Feetech
 SYNC_READ (one status packet per servo) waits the delay once per servo, where a real adapter
 would deliver the burst in one USB transfer: its read-backs are the slowest here. A bus
-whose read-back (the proof that the last goal left) takes more than half of each frame
-moves its goals every N-th frame (`frames streamed per s`), at the speed that leaves.
+whose read of every servo (the proof that the last goal left) takes more than half of
+each frame asks one servo per read-back, in turn, where that is much quicker; if the read
+is still most of a frame, its goals move every N-th frame (`frames streamed per s`).
 """
 
 from __future__ import annotations

@@ -213,6 +213,7 @@ class Streamer:
         self._read_costs: list[float] = []  # the last few good read-backs [s]
         self._rotate = False  # each read-back asks one servo, in turn (a slow bus)
         self._turn = 0
+        self._one_hot = np.eye(len(bus.names), dtype=bool)  # row k: servo k alone
         self._write_cost = 0.0  # the last goal write [s]
         self._tel_count = 0
         self._silent = np.zeros(len(bus.names), dtype=int)
@@ -255,27 +256,33 @@ class Streamer:
     def _fit_to_bus(self) -> None:
         """Re-plan the line at the speed the bus can prove (:func:`calib.slowed`): a step
         counts from the reply of the read after the last goal, so the round trip is time
-        of every frame no step may use. Said when it costs much. Not for shows (frame-locked
-        or chasing timecode), whose goals are the show's own frames."""
+        of every frame no step may use. Where a read of every servo is most of a frame,
+        each read-back asks one servo, in turn, if that is much quicker; where the read is
+        still most of a frame, goals move every N-th frame. Said when it costs much. Not
+        for shows (frame-locked or chasing timecode), whose goals are their own frames."""
         if (not self.bus.TELEMETRY or not self._read_costs or self.cfg.locked
                 or self.cfg.follow):
             return
-        dead = PROOF_MARGIN * float(np.median(self._read_costs)) + self._write_cost
+        def dead_of(read: float) -> float:  # what no step may use of a goal's time [s]
+            return PROOF_MARGIN * read + self._write_cost
+
+        dead = dead_of(float(np.median(self._read_costs)))
         base = self.period
-        if dead > (1.0 - MOVE_EVERY_BELOW) * base and self.bus.enabled.sum() > 1:
+        most = (1.0 - MOVE_EVERY_BELOW) * base  # a read longer than this is most of a frame
+        if dead > most and self.bus.enabled.sum() > 1:
             # a read of every servo is most of a frame: where a read of one is much less
             # (a bus that asks each servo in turn), each read-back asks one servo, in turn
             one = self._one_read_cost()
-            if one is not None and PROOF_MARGIN * one + self._write_cost < ONE_SERVO_GAIN * dead:
+            if one is not None and dead_of(one) < ONE_SERVO_GAIN * dead:
                 self._rotate = True
-                dead = PROOF_MARGIN * one + self._write_cost
+                dead = dead_of(one)
                 self.log.event("each read-back asks one servo, in turn")
         # the read is most of each frame: a goal every N-th frame keeps more of its time for
         # the step than a goal every frame keeps of its own (a 5 ms frame with a 3 ms read:
         # 70 % of the slew limits at half the rate, against 40 %)
         every = 1
-        if dead > (1.0 - MOVE_EVERY_BELOW) * base:
-            every = min(MAX_GOAL_EVERY, math.ceil(dead / ((1.0 - MOVE_EVERY_BELOW) * base)))
+        if dead > most:
+            every = min(MAX_GOAL_EVERY, math.ceil(dead / most))
         if dead >= FITS_FRAME * every * base:
             # a read takes (nearly) all of the frames a goal may wait: no speed is
             # provable; the plan stays, the clamp does what it can, and the user is told
@@ -759,7 +766,7 @@ class Streamer:
             if on.size:
                 only = int(on[self._turn % on.size])
                 self._turn += 1
-                read = read & (np.arange(read.size) == only)
+                read = self._one_hot[only]
         t0 = time.monotonic()
         tel = self.bus.read_status(errors=errors, positions=not errors, only=only)
         log = self.log

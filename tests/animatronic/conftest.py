@@ -144,7 +144,8 @@ class MonitorCapture:
     """What reached the "speaker", timestamped: a low-latency PortAudio input stream on
     the sink's monitor. Its ADC times share PortAudio's clock with the output's DAC times;
     that clock (CLOCK_REALTIME here) is mapped onto ``time.monotonic()`` by reading both
-    together. After the ``with``: ``samples`` (N,), ``t0`` = monotonic time of sample 0."""
+    together. After the ``with``: ``samples`` (N,), and :meth:`time_of` gives the
+    monotonic time of each."""
 
     def __init__(self, stack: SoundStack, rate: int = 22050) -> None:
         self.rate = rate
@@ -153,7 +154,6 @@ class MonitorCapture:
         self.stream = stack.sd.InputStream(samplerate=rate, channels=1, dtype="float32",
                                            latency="low", callback=self._callback)
         self.samples = np.zeros(0, np.float32)
-        self.t0 = float("nan")
 
     def _callback(self, indata: np.ndarray, frames: int, t: Any, status: Any) -> None:
         self.problems += bool(status)
@@ -178,12 +178,10 @@ class MonitorCapture:
         ok = adc > 0
         # each block's ADC time less its offset in the capture: the time of sample 0. The
         # first few blocks' ADC times are up to 8 ms early (start-up, like the output's
-        # prefill); the median over hundreds of blocks ignores them.
+        # prefill), and where a block was lost (an overflow on a busy machine) the samples
+        # after it are later than their index says: a sample's time is the median over
+        # the blocks around it, which ignores the first and shifts only what follows a loss
         zero = adc[ok] - first[ok] / self.rate + np.median(offs)
-        self.t0 = float(np.median(zero))
-        # ... and where a block was lost (an overflow on a busy machine), the samples after
-        # it are later than their index says: each block's own time of sample 0 is the
-        # median over the blocks around it, so a lost block shifts only what follows it
         self._first, self._zero = first[ok], zero
         self.samples = np.concatenate([b for _, b in self._blocks])
 
