@@ -30,7 +30,7 @@ from . import options
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("mic", help="a microphone drives the mouth live",
-                       description=__doc__.splitlines()[0])
+                       description=" ".join(__doc__.split("\n\n", 1)[0].split()))
     options.add_rig(p)
     p.add_argument("--input", metavar="DEVICE",
                    help="input device name or index (default: the system's default input)")

@@ -42,3 +42,14 @@ def test_sim_refuses_an_unwritable_recording_before_it_starts():
     assert r.returncode == 2
     assert "PORT" not in r.stdout                 # no simulator was started
     assert r.stderr.count("\n") == 1 and "/proc/x.npz" in r.stderr
+
+
+def test_every_commands_help_says_what_it_does_in_whole_sentences():
+    """`animatronic COMMAND --help` opens with a description that ends a sentence (a
+    docstring's first line alone once cut `mic`'s mid-phrase)."""
+    from animatronic.cli import build_parser
+
+    sub = next(a for a in build_parser()._actions if a.dest == "command")
+    for name, p in sub.choices.items():
+        d = (p.description or "").strip()
+        assert d and d.rstrip("`").endswith((".", ")")), (name, d)
