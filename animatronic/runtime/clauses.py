@@ -30,7 +30,7 @@ from ..backends import Bus
 from ..errors import BusError, PortLost
 from .audio import AudioOutput
 from .line import END_OF_LINE, LineResult
-from .report import jitter_stats, offset_stats
+from .report import jitter_stats, offset_stats, plan_off_speech
 from .safety import neutral_confirmed, release_torque, reopen, rest_at_neutral
 from .stream import RunLog
 
@@ -371,8 +371,14 @@ def line_report(line: SpokenLine, text: str = "") -> dict[str, Any]:
     out["stalls"] = [s for r in reports for s in r["stalls"]]
     out["end"] = {"reason": line.reason, "neutral_reached": line.neutral_reached,
                   "torque_released": line.torque_released}
+    # every part's poses and phonemes are on the text's audio clock already
+    out["phonemes"] = [p for r in reports for p in r["phonemes"]]
     poses = [p for r in reports for p in r["offset"]["poses"]]
-    out["offset"] = {"channel": first["offset"]["channel"],
-                     "measured_from": first["offset"]["measured_from"],
-                     **offset_stats(poses), "poses": poses}
+    out["offset"] = {**first["offset"], **offset_stats(poses), "poses": poses}
+    said = [p for r in reports for p in r["speech_offset"]["poses"]]
+    why = [r["speech_offset"]["unavailable"] for r in reports if not said]
+    sp = offset_stats(said)
+    out["speech_offset"] = {**first["speech_offset"], **sp, "poses": said,
+                            "unavailable": next((w for w in why if w), ""),
+                            "plan_off_speech_ms": plan_off_speech(sp, out["offset"])}
     return out

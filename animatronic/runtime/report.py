@@ -317,6 +317,14 @@ def _speech_section(phonemes: Sequence[Phoneme], physical: tuple[np.ndarray, np.
     return measure_speech_offsets(poses, *physical, tol, duration), ""
 
 
+def plan_off_speech(speech: dict[str, Any], plan: dict[str, Any]) -> float | None:
+    """How far the plan is off the speech [ms]: the speech figure's median less the plan
+    figure's (the motion's own lag is in both); None when either has no poses."""
+    if speech["p50_ms"] is None or plan["p50_ms"] is None:
+        return None
+    return round(speech["p50_ms"] - plan["p50_ms"], 2)
+
+
 def build_report(*, log: RunLog, rig: Rig, servo_track: ServoTrack, audio_start: float,
                  audio_duration: float, rate: float, phonemes: Sequence[Phoneme] = (),
                  physical: tuple[np.ndarray, np.ndarray] | None = None,
@@ -362,8 +370,6 @@ def build_report(*, log: RunLog, rig: Rig, servo_track: ServoTrack, audio_start:
     speech, reason = _speech_section(phonemes, jaw, _hold_tol(plan[:, j]),
                                      float(plan_t[-1]), why_not)
     sp, pl = offset_stats(speech), offset_stats(offsets)
-    apart = (None if sp["p50_ms"] is None or pl["p50_ms"] is None
-             else round(sp["p50_ms"] - pl["p50_ms"], 2))
     channel = log.channels[j] if log.channels else ""
     streamed = [a for a in log.frame_audio if np.isfinite(a)]
     return {
@@ -372,6 +378,11 @@ def build_report(*, log: RunLog, rig: Rig, servo_track: ServoTrack, audio_start:
         "rig": {"name": rig.name, "hash": rig.hash},
         "audio": {"output": audio_name, "start_monotonic": round(audio_start, 6),
                   "duration_s": round(audio_duration, 4)},
+        # the phonemes of the audio as played (espeak-ng's times for this very synthesis,
+        # which the next synthesis of the same text can miss by ~10 ms): what the speech
+        # figure is measured against, for a plot or an independent check
+        "phonemes": [{"symbol": p.symbol, "start": round(float(p.start), 5),
+                      "end": round(float(p.end), 5)} for p in phonemes],
         # (rate_hz: the frames streamed per second; below the asked rate when the bus's
         # read-backs took most of each frame)
         "frames": {"rate_hz": rate / log.goal_every, "asked_rate_hz": rate,
@@ -393,7 +404,7 @@ def build_report(*, log: RunLog, rig: Rig, servo_track: ServoTrack, audio_start:
                           "reference": "phoneme times: bilabial middles → jaw closures, "
                                        "open-vowel middles → opening peaks",
                           **sp, "unavailable": reason,
-                          "plan_off_speech_ms": apart, "poses": speech},
+                          "plan_off_speech_ms": plan_off_speech(sp, pl), "poses": speech},
         "offset": {"channel": channel, "measured_from": physical_source,
                    "reference": "planned key poses of the servo track",
                    **pl, "poses": offsets},

@@ -20,7 +20,8 @@ import pytest
 import hw_sim
 from calib import Rig
 from calib.rigfile import shipped_rig_path
-from lipmodel.speech import phone_class
+from lipmodel import Phoneme
+from lipmodel.speech import phone_class, synthesize
 
 #: hw_sim's servo reaches each streamed goal one frame later (it moves toward the latest
 #: goal until the next arrives): at 100 Hz the lead that matches it is 10 ms.
@@ -276,6 +277,26 @@ def _closure_middle(t: np.ndarray, x: np.ndarray, around: float, half: float,
     while hi < x.size - 1 and x[hi + 1] <= x[k] + tol:
         hi += 1
     return 0.5 * float(t[lo] + t[hi])
+
+
+#: espeak-ng's phoneme times for a text vary this much from one synthesis to the next
+#: (its pauses and stop closures: ~10 ms seen) [s].
+RESYNTH_TOL_S = 0.015
+
+
+def played_phonemes(report: dict[str, Any], text: str, voice: str = "en-us"
+                    ) -> list[Phoneme]:
+    """The phonemes of the audio as a run played it (its report's: espeak-ng's times for
+    that very synthesis), checked here against a synthesis of ``text`` of the test's own:
+    the same phones, each within :data:`RESYNTH_TOL_S` — so a runtime that reported other
+    phonemes than it spoke fails, while the next synthesis's ~10 ms drift does not."""
+    got = [Phoneme(p["symbol"], p["start"], p["end"]) for p in report["phonemes"]]
+    own = synthesize(text, voice=voice).phonemes
+    assert [p.symbol for p in got] == [p.symbol for p in own], "the report's phones differ"
+    drift = max(max(abs(a.start - b.start), abs(a.end - b.end))
+                for a, b in zip(got, own, strict=True))
+    assert drift <= RESYNTH_TOL_S, f"the report's phoneme times are {drift:.3f} s off"
+    return got
 
 
 def bilabial_closure_offsets(t: np.ndarray, x: np.ndarray, phonemes) -> np.ndarray:

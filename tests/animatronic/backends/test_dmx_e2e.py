@@ -16,9 +16,8 @@ import hw_sim
 from animatronic.cli import main
 from calib import load_rig
 from calib.rigfile import shipped_rig_path
-from lipmodel.speech import synthesize
 
-from ..conftest import bilabial_closure_offsets
+from ..conftest import bilabial_closure_offsets, played_phonemes
 
 TEXT = "Hello from animatronic. Bob bought a map of Bombay."
 RIGS = ("dmx-sacn-mouth", "dmx-artnet-mouth")
@@ -110,11 +109,11 @@ def test_refresh_rate_held_and_keep_alive_to_the_end(spoken):
 
 def test_jaw_closes_at_every_bilabial_at_its_audio_time(spoken):
     """The physical jaw (the decoder's servo, 1 kHz) closes in the middle of each bilabial
-    of the speech itself (espeak-ng's phoneme times for the line, synthesised here)."""
+    of the speech itself (espeak-ng's phoneme times for the audio played)."""
     rx, r = spoken["rx"], spoken["report"]
     jaw = rx.recorder.positions_of(spoken["rig"].channel("jaw").id)
     offs = bilabial_closure_offsets(jaw[:, 0] - r["audio"]["start_monotonic"], jaw[:, 1],
-                                    synthesize(TEXT).phonemes)
+                                    played_phonemes(r, TEXT))
     print(spoken["name"], "closure offsets ms", np.round(offs, 1))
     assert offs.size >= 6
     # DMX frames every 22.7 ms and the decoder's own 20 ms pulse frame: the median in step

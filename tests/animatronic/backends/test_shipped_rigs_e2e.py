@@ -12,9 +12,9 @@ import pytest
 
 from animatronic.runtime.report import OPEN_LOOP_SOURCE
 from calib import load_rig
-from lipmodel.speech import phone_class, synthesize
+from lipmodel.speech import phone_class
 
-from ..conftest import bilabial_closure_offsets
+from ..conftest import bilabial_closure_offsets, played_phonemes
 from .conftest import device_for, ends_at_neutral, jaw_trace, rig_copy, say
 
 TEXT = "Hello from animatronic. Bob bought a map of Bombay."
@@ -59,11 +59,12 @@ def test_jaw_is_shut_at_every_bilabial_at_its_audio_time(spoken):
     closed_loop, tol = RIGS[spoken["name"]]
     t, x = spoken["jaw"]
     jaw = next(c for c in spoken["rig"].channels if "open_jaw" in c.source.params)
-    utt = synthesize(TEXT)  # espeak-ng's own phoneme times, independent of the runtime
-    for p in (p for p in utt.phonemes if phone_class(p.symbol) == "bilabial"):
+    # espeak-ng's own phoneme times for the audio played, not the plan
+    phonemes = played_phonemes(spoken["report"], TEXT)
+    for p in (p for p in phonemes if phone_class(p.symbol) == "bilabial"):
         sel = (t >= p.start) & (t <= p.end)
         assert x[sel].min() <= jaw.neutral + tol, (p, x[sel].min())
-    offs = bilabial_closure_offsets(t, x, utt.phonemes)
+    offs = bilabial_closure_offsets(t, x, phonemes)
     assert offs.size >= 6
     if closed_loop:
         assert abs(np.median(offs)) <= 10.0, offs

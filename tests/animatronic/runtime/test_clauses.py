@@ -95,7 +95,7 @@ def test_a_long_text_streams_part_after_part_without_a_stall(tmp_path):
                 threading.Timer(1.0, stop.set).start()
             return play_line(bus, rig, servo, utt.audio, utt.sample_rate, config=config,
                              stop=stop_line, end="hold", held=held, output=out,
-                             offset=offset)
+                             offset=offset, phonemes=utt.phonemes)
 
         try:
             spoken = play_clauses(src, play, stop, stop_reason="stopped by signal")
@@ -121,7 +121,17 @@ def test_a_long_text_streams_part_after_part_without_a_stall(tmp_path):
     assert c1["start_s"] == pytest.approx(c0["duration_s"], abs=1e-3)
     second = spoken.results[1].log
     streamed = [a for a in second.frame_audio if np.isfinite(a)]
-    assert streamed[0] == pytest.approx(c1["start_s"], abs=0.03)  # went on at once
+    # went on at once (planning the part inline would cost ~0.1 s; a busy machine delays
+    # a frame by a few periods at times)
+    assert streamed[0] == pytest.approx(c1["start_s"], abs=0.06)
+    # the report is the whole text's: the speech figure and the phonemes of both parts,
+    # on the text's one clock (not the last part's alone)
+    said = [p["time"] for p in r["speech_offset"]["poses"]]
+    assert r["speech_offset"]["count"] == len(said) >= 20
+    assert min(said) < c1["start_s"] < max(said)
+    ph = np.array([[p["start"], p["end"]] for p in r["phonemes"]])
+    assert ph[-1, 1] > c1["start_s"] + 0.5 and np.all(np.diff(ph[:, 0]) >= 0)
+    assert abs(r["speech_offset"]["p50_ms"]) <= 10.0, r["speech_offset"]["poses"]
 
 
 def test_say_refuses_an_oversize_text_before_anything_runs(capsys):

@@ -14,9 +14,9 @@ from animatronic.cli import main
 from animatronic.runtime.prepare import prepare_text
 from animatronic.runtime.report import BT1359_WINDOW_MS
 from calib import Rig, load_rig
-from lipmodel.speech import phone_class, synthesize
+from lipmodel.speech import phone_class
 
-from ..conftest import bilabial_closure_offsets
+from ..conftest import bilabial_closure_offsets, played_phonemes
 
 TEXT = "Hello from animatronic. Bob bought a map of Bombay."
 
@@ -89,12 +89,12 @@ def test_jaw_closes_on_bilabials_and_opens_on_vowels_at_their_audio_times(spoken
 
 def test_jaw_closes_at_the_middle_of_each_bilabial_within_20_ms(spoken):
     """Measured against the speech itself, not the plan: espeak-ng's own phoneme times for
-    the line (synthesised here, independently of the runtime's pipeline) against the middle
-    of each physical jaw closure on hw_sim's 1 kHz record."""
-    utt = synthesize(TEXT)
+    the audio played (checked against a synthesis made here) against the middle of each
+    physical jaw closure on hw_sim's 1 kHz record."""
     start = spoken["report"]["audio"]["start_monotonic"]
     jaw = spoken["jaw"]
-    offs = bilabial_closure_offsets(jaw[:, 0] - start, jaw[:, 1], utt.phonemes)
+    offs = bilabial_closure_offsets(jaw[:, 0] - start, jaw[:, 1],
+                                    played_phonemes(spoken["report"], TEXT))
     assert offs.size >= 6
     assert abs(np.median(offs)) <= 10.0 and abs(offs.mean()) <= 10.0, offs
     # 90 % within ±25 ms, none beyond ±35: a long run of bilabials ("Bob bought": b b,

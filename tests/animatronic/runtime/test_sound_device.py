@@ -17,9 +17,8 @@ from animatronic.cli import main
 from animatronic.live import Events, LiveMouth
 from calib import Rig, load_rig
 from lipmodel import speech
-from lipmodel.speech import synthesize
 
-from ..conftest import bilabial_closure_offsets
+from ..conftest import bilabial_closure_offsets, played_phonemes
 
 TEXT = "Hello from animatronic. Bob bought a map of Bombay."
 SHOW_TEXT = "Bob bought a map of Bombay."
@@ -81,7 +80,7 @@ def test_say_on_the_sound_device_in_step_and_safe(said):
     assert r["frames"]["dropped"] <= 0.05 * r["frames"]["streamed"]
     # the jaw's key poses on hw_sim's 1 kHz physical trace, on the sound card's clock
     start, jaw = r["audio"]["start_monotonic"], said["jaw"]
-    offs = bilabial_closure_offsets(jaw[:, 0] - start, jaw[:, 1], synthesize(TEXT).phonemes)
+    offs = bilabial_closure_offsets(jaw[:, 0] - start, jaw[:, 1], played_phonemes(r, TEXT))
     assert offs.size >= 6 and abs(np.median(offs)) <= 10.0, offs
     # see test_say_e2e: a long bilabial run's hold ends with the next vowel's opening
     assert np.percentile(np.abs(offs), 90) <= 25.0 and np.abs(offs).max() <= 35.0, offs
