@@ -77,6 +77,9 @@ MAX_GOAL_EVERY = 4
 #: (a bus that asks each servo in turn), each read-back asks one servo, in turn: any reply
 #: after a goal proves it left (one port carries them in order).
 ONE_SERVO_GAIN = 0.7
+#: Reads the fit to the bus is decided on — of every servo, and of one: a decision for the
+#: whole line, so the median of a few, not one or two a busy host slowed.
+FIT_READS = 5
 SLOW_NOTE = 0.7
 #: Frame rates the streamer runs at [Hz]: below 1 a mouth cannot follow speech; above 1000
 #: the sleep between frames is shorter than the OS timer's slack.
@@ -266,6 +269,9 @@ class Streamer:
         def dead_of(read: float) -> float:  # what no step may use of a goal's time [s]
             return PROOF_MARGIN * read + self._write_cost
 
+        for _ in range(FIT_READS - len(self._read_costs)):  # (each proves the last goal)
+            if not self._read_back():
+                break
         dead = dead_of(float(np.median(self._read_costs)))
         base = self.period
         most = (1.0 - MOVE_EVERY_BELOW) * base  # a read longer than this is most of a frame
@@ -315,11 +321,12 @@ class Streamer:
                            "limits", base)
 
     def _one_read_cost(self) -> float | None:
-        """What a read-back of one servo (the first enabled) costs [s]: the median of two
-        (each proves the last goal, as any reply after it does); None if neither answered."""
+        """What a read-back of one servo (the first enabled) costs [s]: the median of
+        FIT_READS (each proves the last goal, as any reply after it does); None if none
+        answered."""
         k = int(np.flatnonzero(self.bus.enabled)[0])
         costs = []
-        for _ in range(2):
+        for _ in range(FIT_READS):
             t0 = time.monotonic()
             tel = self.bus.read_status(errors=False, only=k)
             t1 = time.monotonic()

@@ -20,7 +20,7 @@ import hw_sim
 from animatronic.backends import open_bus
 from animatronic.runtime import StreamConfig, play_line
 from animatronic.runtime.prepare import prepare_text
-from animatronic.runtime.stream import REPLAN_BELOW, SLOW_NOTE
+from animatronic.runtime.stream import FIT_READS, REPLAN_BELOW, SLOW_NOTE
 from calib import load_rig
 from calib.rigfile import shipped_rig_path
 
@@ -120,10 +120,12 @@ def test_a_read_of_every_servo_that_takes_most_of_a_frame_asks_one_servo_in_turn
         goals = goals[goals[:, 1] > 0]
         assert goals.shape[0] > 100
         assert over_slew_steps(goals, 4.0 * c.max_velocity).size == 0, c.name
-    # each servo was asked in turn, a third of the reads each
+    # each servo was asked in turn, a third of the reads each (but the few reads of every
+    # servo the fit is decided on, before the line starts)
     pos = np.vstack(log.telemetry_pos)
     asked = np.isfinite(pos).sum(axis=0)
-    assert asked.min() >= 0.25 * pos.shape[0] and asked.sum() <= pos.shape[0] + 2, asked
+    whole = (len(rig.channels) - 1) * FIT_READS
+    assert asked.min() >= 0.25 * pos.shape[0] and asked.sum() <= pos.shape[0] + whole, asked
     # and it moves: the jaw opens to most of what the full-speed plan asks
     sent = np.array([g[0] for g in log.frame_goals])
     want = line.servo.values[:, 0]
