@@ -124,11 +124,14 @@ def ramp_to_neutral(bus: Bus, rig: Rig, previous: np.ndarray, rate: float, *,
                     on_frame: Callable[[float, np.ndarray], None] | None = None,
                     abort: threading.Event | None = None,
                     beat: Callable[[], None] | None = None,
-                    clamp: Clamp = clamp_step) -> np.ndarray:
+                    clamp: Clamp = clamp_step, one_at_a_time: bool = False) -> np.ndarray:
     """Move from ``previous`` to neutral over the rig's ``neutral_ramp_s`` (slew-limited by
     ``clamp`` every frame, each step counted from the reply of a read-back after the last
     goal), wait for the servos to arrive, and return the last goals.
-    ``beat`` is called every frame (the watchdog's heartbeat)."""
+    ``beat`` is called every frame (the watchdog's heartbeat). ``one_at_a_time``: each
+    read-back asks one servo, in turn, as the line did on a bus whose read of every servo
+    is most of a frame (any reply after the goal proves it left; a read of all would leave
+    each step almost no time, and the ramp would crawl)."""
     beat = beat or (lambda: None)
     neutral = rig.neutral
     ramp_s = rig.safety.neutral_ramp_s
@@ -141,6 +144,7 @@ def ramp_to_neutral(bus: Bus, rig: Rig, previous: np.ndarray, rate: float, *,
     t0 = last = time.monotonic()
     deadline = t0
     k = 0
+    on = np.flatnonzero(bus.enabled)
     while True:
         deadline += period
         delay = deadline - time.monotonic()
@@ -162,7 +166,8 @@ def ramp_to_neutral(bus: Bus, rig: Rig, previous: np.ndarray, rate: float, *,
         # ... or, surely, from the reply of a read after it (a loaded machine can hold the
         # goal in a kernel buffer and deliver it with the next); a failed read leaves the
         # write's time, so a fault cannot stop the ramp
-        if bus.TELEMETRY and bus.read_status(errors=False).ok:
+        only = int(on[k % on.size]) if one_at_a_time and on.size else None
+        if bus.TELEMETRY and bus.read_status(errors=False, only=only).ok:
             last = time.monotonic()
         if (w >= 1.0 and np.allclose(sent, neutral, atol=1e-6)) or now - t0 > limit_s:
             break

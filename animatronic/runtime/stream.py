@@ -645,9 +645,12 @@ class Streamer:
                 log.frame_audio.append(float("nan"))
                 log.frame_goals.append(goals)
 
-            self.prev = ramp_to_neutral(self.bus, self.rig, self.prev, self.cfg.rate,
+            # (at the line's own pace: one servo per read-back, a goal every N-th frame,
+            # where the bus's reads took most of a frame)
+            self.prev = ramp_to_neutral(self.bus, self.rig, self.prev,
+                                        self.cfg.rate / self.log.goal_every,
                                         clamp=self.clamp, on_frame=record,
-                                        beat=self.watchdog.beat)
+                                        beat=self.watchdog.beat, one_at_a_time=self._rotate)
             at_goal = bool(np.allclose(self.prev, self.rig.neutral, atol=1e-6))
             log.neutral_reached = at_goal and neutral_confirmed(self.bus, self.rig)
             if at_goal and not log.neutral_reached:

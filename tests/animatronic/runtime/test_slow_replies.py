@@ -9,9 +9,12 @@ wait for the streamer's own work."""
 
 from __future__ import annotations
 
+import contextlib
 import signal
 import subprocess
 import sys
+import time
+from collections.abc import Iterator
 
 import numpy as np
 import pytest
@@ -20,6 +23,7 @@ import hw_sim
 from animatronic.backends import open_bus
 from animatronic.runtime import StreamConfig, play_line
 from animatronic.runtime.prepare import prepare_text
+from animatronic.runtime.safety import SETTLE_S, ramp_to_neutral
 from animatronic.runtime.stream import FIT_READS, REPLAN_BELOW, SLOW_NOTE
 from calib import load_rig
 from calib.rigfile import shipped_rig_path
@@ -29,6 +33,27 @@ from .test_slew_on_wire import over_slew_steps
 TEXT = "Mama made Bob a bamboo map, and Pam bought a plum pie."
 
 
+@contextlib.contextmanager
+def slow_sim(rig_path, tmp_path, delay_s: float, more: str = "") -> Iterator[list]:
+    """hw_sim for the rig in its own process, every reply ``delay_s`` late (and ``more``
+    of a fault script): yields ``[port]``; once it stopped, its wire recording is added."""
+    faults, rec = tmp_path / "adapter.toml", tmp_path / "wire.npz"
+    faults.write_text(f"delay_s = {delay_s}\n{more}", encoding="utf-8")
+    proc = subprocess.Popen([sys.executable, "-m", "animatronic", "sim", "--rig",
+                             str(rig_path), "--faults", str(faults), "--record", str(rec)],
+                            stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+    out: list = []
+    try:
+        first = proc.stdout.readline()
+        assert first.startswith("PORT "), first
+        out.append(first.split(maxsplit=1)[1].strip())
+        yield out
+    finally:
+        proc.send_signal(signal.SIGINT)  # it writes the recording as it stops
+        proc.wait(timeout=30)
+    out.append(hw_sim.load(rec))
+
+
 def run_on_a_slow_bus(rig_path, tmp_path, rate: float, delay_s: float, more: str = ""):
     """The line said at ``rate`` on hw_sim in its own process, every reply ``delay_s``
     late (and ``more`` of a fault script): (rig, prepared line, play_line's result, what
@@ -36,16 +61,9 @@ def run_on_a_slow_bus(rig_path, tmp_path, rate: float, delay_s: float, more: str
     rig = load_rig(rig_path)
     line = prepare_text(TEXT, rig)
     utt = line.utterance
-    faults, rec = tmp_path / "adapter.toml", tmp_path / "wire.npz"
-    faults.write_text(f"delay_s = {delay_s}\n{more}", encoding="utf-8")
-    proc = subprocess.Popen([sys.executable, "-m", "animatronic", "sim", "--rig",
-                             str(rig_path), "--faults", str(faults), "--record", str(rec)],
-                            stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
     said: list[str] = []
-    try:
-        first = proc.stdout.readline()
-        assert first.startswith("PORT "), first
-        bus = open_bus(rig, port=first.split(maxsplit=1)[1].strip())
+    with slow_sim(rig_path, tmp_path, delay_s, more) as sim:
+        bus = open_bus(rig, port=sim[0])
         try:
             bus.connect()
             res = play_line(bus, rig, line.servo, utt.audio, utt.sample_rate, audio="none",
@@ -53,10 +71,7 @@ def run_on_a_slow_bus(rig_path, tmp_path, rate: float, delay_s: float, more: str
                             say=said.append)
         finally:
             bus.close()
-    finally:
-        proc.send_signal(signal.SIGINT)  # it writes the recording as it stops
-        proc.wait(timeout=30)
-    return rig, line, res, said, hw_sim.load(rec)
+    return rig, line, res, said, sim[1]
 
 
 @pytest.mark.parametrize("rate", [100.0, 200.0])
@@ -156,3 +171,38 @@ def test_a_servo_unplugged_while_asked_in_turn_is_found_and_the_mouth_stops_safe
         if c.id != gone:
             tq = wire.torque
             assert tq[tq[:, 1] == c.id][-1, 2] == 0, f"{c.name}: torque not released"
+
+
+def test_the_ramp_to_neutral_asks_one_servo_in_turn_as_the_line_did(tmp_path):
+    """The Maestro with replies 3 ms late, the mouth 60 % of the way to its limits: a ramp
+    that read every servo after each goal (~11 ms, more than a frame) left each step almost
+    no time and crawled; asking one servo in turn, it reaches neutral at most twice as slow
+    as the rig's ramp asks, nothing on the wire over the slew limit."""
+    rig_path = shipped_rig_path("maestro-skull")
+    rig = load_rig(rig_path)
+    far = rig.neutral + 0.6 * (rig.upper - rig.neutral)
+    took = {}
+    with slow_sim(rig_path, tmp_path, 0.003) as sim:
+        bus = open_bus(rig, port=sim[0])
+        try:
+            bus.connect()
+            bus.write_goals(far)
+            for one in (True, False):
+                t0 = time.monotonic()
+                last = ramp_to_neutral(bus, rig, far, 100.0, one_at_a_time=one)
+                took[one] = (time.monotonic() - t0, np.abs(last - rig.neutral).max())
+                bus.write_goals(far)
+        finally:
+            bus.close()
+    wire = sim[1]
+    print(f"ramp to neutral, 3 ms replies: one servo in turn {took[True][0]:.2f} s; "
+          f"every servo {took[False][0]:.2f} s, {took[False][1]:.0f} µs short")
+    t, off = took[True]
+    assert off <= 1e-6 and t <= 2 * rig.safety.neutral_ramp_s + SETTLE_S + 0.1, took
+    assert took[False][0] > t + 0.3, took  # (what the line's rotation saves here)
+    for j, c in enumerate(rig.channels):  # (on the wire in quarter-µs; 0 = pulses off)
+        goals = wire.goals_of(c.id)
+        goals = goals[goals[:, 1] > 0]
+        steps = over_slew_steps(goals, 4.0 * c.max_velocity)
+        put = np.abs(goals[steps, 1] - 4.0 * far[j]) <= 1.0  # (the test's own jumps to far)
+        assert steps[~put].size == 0, c.name
