@@ -31,7 +31,13 @@ from ..errors import BusError, PortLost
 from .audio import AudioOutput
 from .line import END_OF_LINE, LineResult
 from .report import jitter_stats, offset_stats, plan_off_speech
-from .safety import neutral_confirmed, release_torque, reopen, rest_at_neutral
+from .safety import (
+    neutral_confirmed,
+    release_torque,
+    reopen,
+    rest_at_neutral,
+    short_of_neutral,
+)
 from .stream import RunLog
 
 #: How long the player waits for the next part before giving up [s].
@@ -320,10 +326,16 @@ def bring_to_rest(bus: Bus, rig: Rig, line: SpokenLine, rate: float, *,
     for attempt in range(2):
         try:
             if held(line) and bus.is_open:
-                last = rest_at_neutral(bus, rig, rate, last)
+                # at the last part's pace (its goals every N-th frame, one servo per
+                # read-back, where the bus's reads took most of a frame)
+                pace = line.results[-1].log
+                last = rest_at_neutral(bus, rig, rate / pace.goal_every, last,
+                                       one_at_a_time=pace.read_one)
                 at_goal = bool(np.allclose(last, rig.neutral, atol=1e-6))
                 line.neutral_reached = at_goal and neutral_confirmed(bus, rig)
-                if at_goal and not line.neutral_reached:
+                if not at_goal:
+                    line.errors.append(short_of_neutral(rig, last))
+                elif not line.neutral_reached:
                     line.errors.append("the return to neutral was not confirmed by a "
                                        "read-back")
             elif not line.results:

@@ -242,11 +242,25 @@ def reopen(bus: Bus, timeout: float) -> bool:
     return False
 
 
-def rest_at_neutral(bus: Bus, rig: Rig, rate: float, previous: np.ndarray | None = None
-                    ) -> np.ndarray:
+def short_of_neutral(rig: Rig, last: np.ndarray) -> str:
+    """An error line when the ramp's last goals are not neutral (it ran out of time: its
+    steps had too little of each frame), naming the channel furthest off; else ""."""
+    off = np.abs(np.asarray(last, dtype=float) - rig.neutral)
+    if np.allclose(off, 0.0, atol=1e-6):
+        return ""
+    j = int(np.argmax(off / (rig.upper - rig.lower)))
+    c = rig.channels[j]
+    return (f"the ramp to neutral ran out of time: {c.name} stopped {off[j]:.0f} {c.units} "
+            "short of it")
+
+
+def rest_at_neutral(bus: Bus, rig: Rig, rate: float, previous: np.ndarray | None = None,
+                    one_at_a_time: bool = False) -> np.ndarray:
     """Ramp from ``previous`` (the last goals sent; None: read where the servos are) to
-    neutral, slew-limited; torque stays as it is. Returns the last goals sent."""
+    neutral, slew-limited, at ``rate`` (and ``one_at_a_time``: see :func:`ramp_to_neutral`);
+    torque stays as it is. Returns the last goals sent."""
     if previous is None:
         pos = bus.read_positions()
         previous = np.where(np.isfinite(pos), pos, rig.neutral)
-    return ramp_to_neutral(bus, rig, np.clip(previous, bus.lower, bus.upper), rate)
+    return ramp_to_neutral(bus, rig, np.clip(previous, bus.lower, bus.upper), rate,
+                           one_at_a_time=one_at_a_time)

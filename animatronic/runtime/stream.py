@@ -41,6 +41,7 @@ from .safety import (
     neutral_confirmed,
     ramp_to_neutral,
     release_torque,
+    short_of_neutral,
 )
 
 #: Read-backs in a row a servo may miss before it counts as unplugged — and for at least
@@ -150,6 +151,8 @@ class RunLog:
     #: a goal every this many frames of the asked rate (2: the bus's read-backs take most
     #: of each frame, and half the rate keeps more of the slew limits)
     goal_every: int = 1
+    #: each read-back asked one servo, in turn (a bus whose read of all is most of a frame)
+    read_one: bool = False
     neutral_reached: bool = False
     torque_released: bool = False
 
@@ -280,7 +283,7 @@ class Streamer:
             # (a bus that asks each servo in turn), each read-back asks one servo, in turn
             one = self._one_read_cost()
             if one is not None and dead_of(one) < ONE_SERVO_GAIN * dead:
-                self._rotate = True
+                self._rotate = self.log.read_one = True
                 dead = dead_of(one)
                 self.log.event("each read-back asks one servo, in turn")
         # the read is most of each frame: a goal every N-th frame keeps more of its time for
@@ -653,7 +656,9 @@ class Streamer:
                                         beat=self.watchdog.beat, one_at_a_time=self._rotate)
             at_goal = bool(np.allclose(self.prev, self.rig.neutral, atol=1e-6))
             log.neutral_reached = at_goal and neutral_confirmed(self.bus, self.rig)
-            if at_goal and not log.neutral_reached:
+            if not at_goal:
+                log.error(short_of_neutral(self.rig, self.prev))
+            elif not log.neutral_reached:
                 log.error("the return to neutral was not confirmed by a read-back")
         if release:
             release_torque(self.bus, self.rig, log.error)

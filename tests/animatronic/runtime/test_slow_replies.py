@@ -10,6 +10,7 @@ wait for the streamer's own work."""
 from __future__ import annotations
 
 import contextlib
+import json
 import signal
 import subprocess
 import sys
@@ -21,9 +22,10 @@ import pytest
 
 import hw_sim
 from animatronic.backends import open_bus
+from animatronic.cli import main
 from animatronic.runtime import StreamConfig, play_line
 from animatronic.runtime.prepare import prepare_text
-from animatronic.runtime.safety import SETTLE_S, ramp_to_neutral
+from animatronic.runtime.safety import SETTLE_S, ramp_to_neutral, short_of_neutral
 from animatronic.runtime.stream import FIT_READS, REPLAN_BELOW, SLOW_NOTE
 from calib import load_rig
 from calib.rigfile import shipped_rig_path
@@ -190,19 +192,42 @@ def test_the_ramp_to_neutral_asks_one_servo_in_turn_as_the_line_did(tmp_path):
             for one in (True, False):
                 t0 = time.monotonic()
                 last = ramp_to_neutral(bus, rig, far, 100.0, one_at_a_time=one)
-                took[one] = (time.monotonic() - t0, np.abs(last - rig.neutral).max())
+                took[one] = (time.monotonic() - t0, np.abs(last - rig.neutral).max(),
+                             short_of_neutral(rig, last))
                 bus.write_goals(far)
         finally:
             bus.close()
     wire = sim[1]
     print(f"ramp to neutral, 3 ms replies: one servo in turn {took[True][0]:.2f} s; "
           f"every servo {took[False][0]:.2f} s, {took[False][1]:.0f} µs short")
-    t, off = took[True]
-    assert off <= 1e-6 and t <= 2 * rig.safety.neutral_ramp_s + SETTLE_S + 0.1, took
+    t, off, said = took[True]
+    assert off <= 1e-6 and said == "" and t <= 2 * rig.safety.neutral_ramp_s + SETTLE_S + 0.1
     assert took[False][0] > t + 0.3, took  # (what the line's rotation saves here)
+    assert took[False][1] < 1.0 or "ran out of time" in took[False][2], took  # (said)
     for j, c in enumerate(rig.channels):  # (on the wire in quarter-µs; 0 = pulses off)
         goals = wire.goals_of(c.id)
         goals = goals[goals[:, 1] > 0]
         steps = over_slew_steps(goals, 4.0 * c.max_velocity)
         put = np.abs(goals[steps, 1] - 4.0 * far[j]) <= 1.0  # (the test's own jumps to far)
         assert steps[~put].size == 0, c.name
+
+
+def test_say_on_a_slow_maestro_ends_at_neutral_from_a_pose_far_from_it(tmp_path, capsys):
+    """`say` ends with the mouth far from neutral (a full smile holds the corners out): its
+    last ramp, after the line's parts, goes at the line's pace too (one servo per
+    read-back), so it gets there (it stopped short, and said nothing of it)."""
+    faults = tmp_path / "slow.toml"
+    faults.write_text("delay_s = 0.003\nseed = 1\n", encoding="utf-8")
+    code = main(["say", "Hi there.", "--rig", "maestro-skull", "--expression", "smile:1",
+                 "--audio", "none", "--sim-faults", str(faults), "--report",
+                 str(tmp_path / "r.json"), "--record", str(tmp_path / "rec.npz")])
+    r = json.loads((tmp_path / "r.json").read_text())
+    assert code == 0 and r["errors"] == [], r["errors"]
+    assert r["end"] == {"reason": "end of line", "neutral_reached": True,
+                        "torque_released": True}
+    assert "one servo each" in capsys.readouterr().err
+    rec, rig = hw_sim.load(tmp_path / "rec.npz"), load_rig("maestro-skull")
+    for c in rig.channels:  # the last pulse before the pulses stop is neutral
+        g = rec.goals_of(c.id)
+        g = g[g[:, 1] > 0]
+        assert abs(g[-1, 1] / 4.0 - c.neutral) <= 1.0, (c.name, g[-1, 1] / 4.0)
