@@ -58,6 +58,15 @@ def short_show(tmp_path_factory, sim_rig_path):
     return d
 
 
+@pytest.fixture(scope="module")
+def tiny_show(tmp_path_factory, sim_rig_path):
+    """1.5 s: enough for what a timecode in or out must show (30 arrivals, every frame)."""
+    d = tmp_path_factory.mktemp("tc") / "tiny"
+    assert main(["record", "Bob bought a map of Bombay.", "-o", str(d), "--rig",
+                 str(sim_rig_path)]) == 0
+    return d
+
+
 # -- the chase, in process: one run with a dropout, a 40 ms drift and a locate ---------------
 #: (first frame k, last frame k (excl.), timecode seconds at k = 0's send time): frames are
 #: sent at t0 + k/25. 200 ms without packets after k = 25; from k = 55 the source is one
@@ -304,7 +313,7 @@ def _osc_sender(port: int, fps: str, stop: threading.Event, n: int) -> threading
 
 
 @pytest.mark.parametrize("fps, code", [("25", 0), ("30", 2)])
-def test_osc_timecode_in_is_followed_and_its_rate_checked(short_show, sim_rig_path, simulate,
+def test_osc_timecode_in_is_followed_and_its_rate_checked(tiny_show, sim_rig_path, simulate,
                                                           tmp_path, capsys, fps, code):
     """OSC /tc h m s f rate: followed at the agreed rate; a message at another rate is bad
     input before anything moves."""
@@ -314,7 +323,7 @@ def test_osc_timecode_in_is_followed_and_its_rate_checked(short_show, sim_rig_pa
     with simulate(rig) as sim:
         th = _osc_sender(port, fps, stop, n=250)  # until the show ends (bounded: 10 s)
         try:
-            got = main(["play", str(short_show), "--rig", str(sim_rig_path), "--port",
+            got = main(["play", str(tiny_show), "--rig", str(sim_rig_path), "--port",
                         sim.port, "--audio", "none", "--timecode-in", f"osc:{port}",
                         "--fps", "25", "--timecode-wait", "0.5", "--report",
                         str(tmp_path / "r.json")])
@@ -334,7 +343,7 @@ def test_osc_timecode_in_is_followed_and_its_rate_checked(short_show, sim_rig_pa
 
 
 @pytest.mark.parametrize("kind", ["artnet", "osc"])
-def test_timecode_out_sends_the_show_position(short_show, sim_rig_path, tmp_path, kind):
+def test_timecode_out_sends_the_show_position(tiny_show, sim_rig_path, tmp_path, kind):
     rx = ArtTimeCodeReceiver("127.0.0.1", 0)
     osc_sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     osc_sock.bind(("127.0.0.1", 0))
@@ -361,7 +370,7 @@ def test_timecode_out_sends_the_show_position(short_show, sim_rig_path, tmp_path
     th = threading.Thread(target=listen, daemon=True)
     th.start()
     try:
-        code = main(["play", str(short_show), "--rig", str(sim_rig_path), "--audio", "none",
+        code = main(["play", str(tiny_show), "--rig", str(sim_rig_path), "--audio", "none",
                      "--timecode-out", f"{kind}:127.0.0.1:{port}", "--fps", "25",
                      "--timecode-start", "01:00:00:00", "--report",
                      str(tmp_path / "r.json")])
@@ -373,7 +382,7 @@ def test_timecode_out_sends_the_show_position(short_show, sim_rig_path, tmp_path
     assert code == 0
     r = json.loads((tmp_path / "r.json").read_text())
     loop = next(iter(r["loops"][0].values()))
-    show = load_show(short_show)
+    show = load_show(tiny_show)
     frames = [tc.frame for _, tc in got]
     assert str(got[0][1]) == "01:00:00:00"
     assert frames == list(range(frames[0], frames[0] + len(frames)))  # every frame, in order
