@@ -150,7 +150,7 @@ class FirmataBus(SerialBus):
     kind = "firmata"
 
     def __init__(self, channels: Sequence[Any], port: str, baud: int = 57600, *,
-                 boot_wait_s: float = BOOT_WAIT_S) -> None:
+                 boot_wait_s: float | None = None) -> None:
         super().__init__(channels, port, baud)
         self._not_servo = np.zeros(len(self.channels), dtype=int)  # such reports in a row
         for c in self.channels:
@@ -158,7 +158,7 @@ class FirmataBus(SerialBus):
                 raise InputError(f"StandardFirmata takes values below {SERVO_MIN_US} as "
                                  f"angles: min must be >= {SERVO_MIN_US} µs, got {c.min:g}",
                                  field=f"channels.{c.name}.min")
-        self.boot_wait_s = float(boot_wait_s)
+        self.boot_wait_s = float(BOOT_WAIT_S if boot_wait_s is None else boot_wait_s)
         self.version: tuple[int, int] | None = None
         self.firmware = ""
         self._reader = FirmataReader()

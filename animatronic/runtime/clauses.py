@@ -28,6 +28,7 @@ from lipmodel.speech import Utterance, Word
 
 from ..backends import Bus
 from ..errors import BusError, PortLost
+from . import stream
 from .audio import AudioOutput
 from .line import END_OF_LINE, LineResult
 from .report import jitter_stats, offset_stats, plan_off_speech
@@ -317,7 +318,7 @@ def held(line: SpokenLine) -> bool:
 
 
 def bring_to_rest(bus: Bus, rig: Rig, line: SpokenLine, rate: float, *,
-                  release: bool = True, reconnect_s: float = 3.0) -> None:
+                  release: bool = True, reconnect_s: float | None = None) -> None:
     """After the last part: from the held pose to neutral (slew-limited, waiting for the
     servos), then torque off if ``release`` — recorded in ``line``. A port that vanishes
     meanwhile is given ``reconnect_s`` to come back (then the ramp goes on from where the
@@ -344,7 +345,8 @@ def bring_to_rest(bus: Bus, rig: Rig, line: SpokenLine, rate: float, *,
                 release_torque(bus, rig, line.errors.append)
             break
         except PortLost as e:
-            if attempt or not reopen(bus, reconnect_s):
+            wait = stream.RECONNECT_S if reconnect_s is None else reconnect_s
+            if attempt or not reopen(bus, wait):
                 line.errors.append(f"could not bring the mouth to neutral: {e}")
                 break
             line.reconnects += 1

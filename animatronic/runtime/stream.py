@@ -85,6 +85,9 @@ SLOW_NOTE = 0.7
 #: Frame rates the streamer runs at [Hz]: below 1 a mouth cannot follow speech; above 1000
 #: the sleep between frames is shorter than the OS timer's slack.
 MIN_RATE, MAX_RATE = 1.0, 1000.0
+#: How long a vanished port may take to come back [s] (a USB adapter unplugged and put
+#: back re-enumerates in 1–2 s), unless a StreamConfig says otherwise.
+RECONNECT_S = 3.0
 
 
 @dataclass
@@ -100,7 +103,7 @@ class StreamConfig:
     telemetry_every: int = 1
     errors_every: int = 10
     telemetry_hz: float | None = 100.0
-    reconnect_s: float = 3.0
+    reconnect_s: float = field(default_factory=lambda: RECONNECT_S)
     max_dt_frames: float = 3.0
     preroll_s: float = 2.0
     audio_stall_s: float = 0.5

@@ -7,13 +7,14 @@ from __future__ import annotations
 
 import pytest
 
+from animatronic.backends import firmata
 from calib import load_rig
 
 from .conftest import device_for, ends_at_neutral, rig_copy, say
 
 TEXT = "Bob bought a map of Bombay."  # ≈ 1.6 s: a fault at 1.0 s lands mid-line
 #: The port gone at 1.0 s for 0.4 s and reopened: a line long enough to go on after it.
-LONG = "Bob bought a map of Bombay. Pam may buy a pumpkin pie."
+LONG = "Bob bought a map of Bombay and a pumpkin."  # ≈ 2.3 s
 CLOSED = ("feetech-mouth", "ax12-mouth")
 OPEN = ("arduino-skull", "ssc32-mouth", "minissc-jaw")
 REPLIES = ("feetech-mouth", "ax12-mouth", "arduino-skull", "ssc32-mouth")  # they answer
@@ -42,7 +43,9 @@ def test_servo_absent_at_connect_is_one_line_and_nothing_moves(name, tmp_path, c
 
 
 @pytest.mark.parametrize("name", ("arduino-skull", "ssc32-mouth"))
-def test_board_that_never_answers_is_one_line(name, tmp_path, capsys):
+def test_board_that_never_answers_is_one_line(name, tmp_path, capsys, monkeypatch):
+    # (a Firmata board is waited for BOOT_WAIT_S, 6 s, from its reset: 1.5 s says the same)
+    monkeypatch.setattr(firmata, "BOOT_WAIT_S", 1.5)
     path = rig_copy(name, tmp_path)
     rig = load_rig(path)
     with device_for(rig, {"mute": 1.0}) as dev:

@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 
 from animatronic.cli import main
+from animatronic.runtime import stream
 from calib import Rig, load_rig
 
 TEXT = "Hello from animatronic. Bob bought a map of Bombay."
@@ -108,7 +109,9 @@ def test_port_that_vanishes_and_returns_resumes_in_step(simulate, sim_rig_path, 
         assert all(abs(p["offset_ms"]) <= 20 for p in poses), poses
 
 
-def test_port_gone_for_good_ends_with_one_line(simulate, sim_rig_path, tmp_path, capsys):
+def test_port_gone_for_good_ends_with_one_line(simulate, sim_rig_path, tmp_path, capsys,
+                                               monkeypatch):
+    monkeypatch.setattr(stream, "RECONNECT_S", 1.0)  # (3 s by default: the same, later)
     rig = load_rig(sim_rig_path)
     with simulate(rig, {"event": [{"at": 1.2, "kind": "port_vanish"}]}) as sim:
         code = _say(sim_rig_path, sim.port, tmp_path / "r.json")
@@ -116,7 +119,7 @@ def test_port_gone_for_good_ends_with_one_line(simulate, sim_rig_path, tmp_path,
     assert code == 1
     assert r["end"]["reason"] == "port lost"
     err = capsys.readouterr().err
-    assert "not back within" in " ".join(r["errors"])
+    assert "not back within 1 s" in " ".join(r["errors"])
     assert err.count("line ended early") == 1 and "Traceback" not in err
     assert "watchdog stops the servos 0.2 s after the last command" in err
     assert sim.monitor.count == 0
@@ -133,10 +136,11 @@ def test_port_gone_for_good_ends_with_one_line(simulate, sim_rig_path, tmp_path,
 
 
 def test_maestro_port_gone_for_good_stops_its_pulses_by_its_serial_timeout(tmp_path,
-                                                                           capsys):
+                                                                           capsys, monkeypatch):
     """The Maestro's own serial timeout (what maestro-skull records, simulated): error bit
     5, every channel home ("off"), its pulses stopping 1 s after the last command."""
     faults = tmp_path / "f.toml"
+    monkeypatch.setattr(stream, "RECONNECT_S", 1.0)
     faults.write_text('[[event]]\nat = 0.9\nkind = "port_vanish"\n')
     code = main(["say", TEXT, "--rig", "maestro-skull", "--audio", "none", "--sim-faults",
                  str(faults), "--record", str(tmp_path / "rec.npz")])
@@ -158,7 +162,7 @@ def test_maestro_port_gone_for_good_stops_its_pulses_by_its_serial_timeout(tmp_p
 def test_packet_loss_still_ends_at_neutral_with_torque_off(simulate, sim_rig_path, tmp_path):
     rig = load_rig(sim_rig_path)
     with simulate(rig, {"drop": 0.05, "seed": 3}) as sim:
-        code = _say(sim_rig_path, sim.port, tmp_path / "r.json")
+        code = _say(sim_rig_path, sim.port, tmp_path / "r.json", "Bob bought a map of Bombay.")
         r = json.loads((tmp_path / "r.json").read_text())
         assert r["end"]["reason"] == "end of line", r["errors"]
         assert code == 0
