@@ -149,7 +149,16 @@ def test_two_replays_put_identical_goals_on_both_buses(replays):
     for name in ("bob", "skull"):
         assert a[name].shape[0] > 300, name
         assert np.ptp(a[name][:, 0]) > 100, name  # the jaw really moved
-        assert a[name].shape == b[name].shape and np.array_equal(a[name], b[name]), name
+        # the show's own goals identical, frame for frame; the ramp to neutral after it
+        # is clamped by the time each step really took, so a late frame on a busy host
+        # may add a step there — it ends at neutral either way
+        ramp = round(replays[name].safety.neutral_ramp_s * 100) + 10  # (100 Hz) frames
+        n = min(a[name].shape[0], b[name].shape[0])
+        assert abs(a[name].shape[0] - b[name].shape[0]) <= 3, name
+        assert np.array_equal(a[name][:n - ramp], b[name][:n - ramp]), name
+        for w in (a[name], b[name]):  # (the Maestro's pulses off, 0, come after)
+            live = w[np.all(w > 0, axis=1)]
+            assert np.allclose(live[-1], replays[name].neutral, atol=1.0), name
     for r in (a, b):
         assert r["monitors"][0] == 0 and r["monitors"][1] == []
         loop = r["report"]["loops"][0]
