@@ -28,6 +28,7 @@ SOLO = frozenset({
     "tests/animatronic/runtime/test_slow_replies.py",     # jitter p99 within 3 ms
     "tests/animatronic/runtime/test_sync_report.py",      # median ±5 ms, p99 15 ms
     "tests/animatronic/runtime/test_stream_units.py",     # deadlines, stalls, CPU
+    "tests/animatronic/runtime/test_clauses.py",          # the next part within 30 ms
     "tests/animatronic/show/test_timecode_play.py",       # within a frame, two hosts
     "tests/lipmodel/speech/test_languages.py",            # espeak-ng for every voice
 })

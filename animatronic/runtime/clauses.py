@@ -32,13 +32,7 @@ from . import stream
 from .audio import AudioOutput
 from .line import END_OF_LINE, LineResult
 from .report import jitter_stats, offset_stats, plan_off_speech
-from .safety import (
-    neutral_confirmed,
-    release_torque,
-    reopen,
-    rest_at_neutral,
-    short_of_neutral,
-)
+from .safety import at_neutral, release_torque, reopen, rest_at_neutral
 from .stream import RunLog
 
 #: How long the player waits for the next part before giving up [s].
@@ -332,13 +326,9 @@ def bring_to_rest(bus: Bus, rig: Rig, line: SpokenLine, rate: float, *,
                 pace = line.results[-1].log
                 last = rest_at_neutral(bus, rig, rate / pace.goal_every, last,
                                        one_at_a_time=pace.read_one)
-                at_goal = bool(np.allclose(last, rig.neutral, atol=1e-6))
-                line.neutral_reached = at_goal and neutral_confirmed(bus, rig)
-                if not at_goal:
-                    line.errors.append(short_of_neutral(rig, last))
-                elif not line.neutral_reached:
-                    line.errors.append("the return to neutral was not confirmed by a "
-                                       "read-back")
+                line.neutral_reached, why = at_neutral(bus, rig, last)
+                if why:
+                    line.errors.append(why)
             elif not line.results:
                 line.neutral_reached = True  # nothing moved
             if release and bus.is_open:
@@ -390,9 +380,11 @@ def line_report(line: SpokenLine, text: str = "") -> dict[str, Any]:
     poses = [p for r in reports for p in r["offset"]["poses"]]
     out["offset"] = {**first["offset"], **offset_stats(poses), "poses": poses}
     said = [p for r in reports for p in r["speech_offset"]["poses"]]
-    why = [r["speech_offset"]["unavailable"] for r in reports if not said]
+    # (nothing measured: why, as the first part that could say)
+    why = "" if said else next((r["speech_offset"]["unavailable"] for r in reports
+                                if r["speech_offset"]["unavailable"]), "")
     sp = offset_stats(said)
     out["speech_offset"] = {**first["speech_offset"], **sp, "poses": said,
-                            "unavailable": next((w for w in why if w), ""),
+                            "unavailable": why,
                             "plan_off_speech_ms": plan_off_speech(sp, out["offset"])}
     return out

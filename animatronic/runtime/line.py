@@ -51,14 +51,22 @@ START_WAIT_S = 10.0
 @dataclass
 class LineResult:
     """One played line: the sync report (JSON-ready), the run log, the exit code it alone
-    would give (0, or :data:`~animatronic.errors.EXIT_FAULT`), and when its sound began."""
+    would give (0, or :data:`~animatronic.errors.EXIT_FAULT`), and when its sound began.
+    A part the next one goes on from makes its report when it is first read (after the
+    text), not while the next part's first frame is due."""
 
-    report: dict[str, Any]
+    _report: dict[str, Any] | Callable[[], dict[str, Any]]
     log: RunLog
     code: int
     audio_start: float
     audio_started: bool
     played_s: float
+
+    @property
+    def report(self) -> dict[str, Any]:
+        if callable(self._report):
+            self._report = self._report()
+        return self._report
 
 
 def exit_code(log: RunLog | None, caught: Sequence[int] = ()) -> int:
@@ -152,13 +160,15 @@ def play_line(bus: Bus, rig: Rig, servo: ServoTrack, samples: np.ndarray, sample
             if end != "hold":  # a held clause goes on at once: measure what is recorded
                 time.sleep(SIM_RECORD_TAIL_S)
             physical = physical_trace(bus, since=began)
-        report = build_report(
-            log=log, rig=rig, servo_track=streamer.track, audio_start=out.start_monotonic,
-            audio_duration=duration if report_duration is None else report_duration,
-            rate=config.rate, phonemes=phonemes, physical=physical,
-            physical_source="hw_sim physical position (1 kHz)" if physical is not None
-            else "", audio_name=out.name, text=text, open_loop=bus.OPEN_LOOP,
-            readback_is_motion=not bus.OPEN_LOOP)
+        args = {"log": log, "rig": rig, "servo_track": streamer.track,
+                "audio_start": out.start_monotonic,
+                "audio_duration": duration if report_duration is None else report_duration,
+                "rate": config.rate, "phonemes": phonemes, "physical": physical,
+                "physical_source": "hw_sim physical position (1 kHz)"
+                if physical is not None else "", "audio_name": out.name, "text": text,
+                "open_loop": bus.OPEN_LOOP, "readback_is_motion": not bus.OPEN_LOOP}
+        held_on = end == "hold" and log.end_reason == END_OF_LINE  # the next part is due
+        report = (lambda: build_report(**args)) if held_on else build_report(**args)
         return LineResult(report, log, exit_code(log), out.start_monotonic,
                           out.clock.started,
                           min(duration, max(0.0, out.clock.now() - offset)))

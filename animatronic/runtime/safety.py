@@ -254,6 +254,17 @@ def short_of_neutral(rig: Rig, last: np.ndarray) -> str:
             "short of it")
 
 
+def at_neutral(bus: Bus, rig: Rig, last: np.ndarray) -> tuple[bool, str]:
+    """How a ramp to neutral ended, its last goals ``last``: (neutral reached and read
+    back there, "") or (False, the error line that says why not)."""
+    short = short_of_neutral(rig, last)
+    if short:
+        return False, short
+    if not neutral_confirmed(bus, rig):
+        return False, "the return to neutral was not confirmed by a read-back"
+    return True, ""
+
+
 def rest_at_neutral(bus: Bus, rig: Rig, rate: float, previous: np.ndarray | None = None,
                     one_at_a_time: bool = False) -> np.ndarray:
     """Ramp from ``previous`` (the last goals sent; None: read where the servos are) to

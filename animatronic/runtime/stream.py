@@ -38,10 +38,9 @@ from .safety import (
     RELEASE_AFTER_S,
     Clamp,
     Watchdog,
-    neutral_confirmed,
+    at_neutral,
     ramp_to_neutral,
     release_torque,
-    short_of_neutral,
 )
 
 #: Read-backs in a row a servo may miss before it counts as unplugged — and for at least
@@ -220,7 +219,6 @@ class Streamer:
         self.policy = rig.safety.on_hardware_error
         self._tel_cost = 0.002  # running estimate of one read-back [s]
         self._read_costs: list[float] = []  # the last few good read-backs [s]
-        self._rotate = False  # each read-back asks one servo, in turn (a slow bus)
         self._turn = 0
         self._one_hot = np.eye(len(bus.names), dtype=bool)  # row k: servo k alone
         self._write_cost = 0.0  # the last goal write [s]
@@ -275,7 +273,10 @@ class Streamer:
         def dead_of(read: float) -> float:  # what no step may use of a goal's time [s]
             return PROOF_MARGIN * read + self._write_cost
 
-        for _ in range(FIT_READS - len(self._read_costs)):  # (each proves the last goal)
+        # where a held part goes on, its audio is playing and its first frame is due: the
+        # reads it has (and two of one servo) must do
+        reads = FIT_READS if self.held is None else 2
+        for _ in range(reads - len(self._read_costs)):  # (each proves the last goal)
             if not self._read_back():
                 break
         dead = dead_of(float(np.median(self._read_costs)))
@@ -284,9 +285,9 @@ class Streamer:
         if dead > most and self.bus.enabled.sum() > 1:
             # a read of every servo is most of a frame: where a read of one is much less
             # (a bus that asks each servo in turn), each read-back asks one servo, in turn
-            one = self._one_read_cost()
+            one = self._one_read_cost(reads)
             if one is not None and dead_of(one) < ONE_SERVO_GAIN * dead:
-                self._rotate = self.log.read_one = True
+                self.log.read_one = True
                 dead = dead_of(one)
                 self.log.event("each read-back asks one servo, in turn")
         # the read is most of each frame: a goal every N-th frame keeps more of its time for
@@ -326,13 +327,13 @@ class Streamer:
             self._say_slow(dead, f"{what or 'moves at '}{100 * speed:.0f} % of the slew "
                            "limits", base)
 
-    def _one_read_cost(self) -> float | None:
+    def _one_read_cost(self, reads: int) -> float | None:
         """What a read-back of one servo (the first enabled) costs [s]: the median of
-        FIT_READS (each proves the last goal, as any reply after it does); None if none
+        ``reads`` (each proves the last goal, as any reply after it does); None if none
         answered."""
         k = int(np.flatnonzero(self.bus.enabled)[0])
         costs = []
-        for _ in range(FIT_READS):
+        for _ in range(reads):
             t0 = time.monotonic()
             tel = self.bus.read_status(errors=False, only=k)
             t1 = time.monotonic()
@@ -343,7 +344,7 @@ class Streamer:
 
     def _say_slow(self, dead: float, what: str, period: float | None = None) -> None:
         period = self.period if period is None else period
-        each = " (one servo each, in turn)" if self._rotate else ""
+        each = " (one servo each, in turn)" if self.log.read_one else ""
         note = (f"read-backs{each} take {1000 * dead:.1f} ms of each {1000 * period:g} ms "
                 f"frame: the line {what} (a lower frame rate, or a USB adapter's latency "
                 "timer at 1 ms, gives more)")
@@ -656,13 +657,11 @@ class Streamer:
             self.prev = ramp_to_neutral(self.bus, self.rig, self.prev,
                                         self.cfg.rate / self.log.goal_every,
                                         clamp=self.clamp, on_frame=record,
-                                        beat=self.watchdog.beat, one_at_a_time=self._rotate)
-            at_goal = bool(np.allclose(self.prev, self.rig.neutral, atol=1e-6))
-            log.neutral_reached = at_goal and neutral_confirmed(self.bus, self.rig)
-            if not at_goal:
-                log.error(short_of_neutral(self.rig, self.prev))
-            elif not log.neutral_reached:
-                log.error("the return to neutral was not confirmed by a read-back")
+                                        beat=self.watchdog.beat,
+                                        one_at_a_time=self.log.read_one)
+            log.neutral_reached, why = at_neutral(self.bus, self.rig, self.prev)
+            if why:
+                log.error(why)
         if release:
             release_torque(self.bus, self.rig, log.error)
         log.torque_released = not self.bus.torque_on[self.bus.enabled].any()
@@ -779,7 +778,7 @@ class Streamer:
         SILENT_ROUNDS reads or reports a hardware error. True when the read answered."""
         read = self.bus.enabled
         only = None
-        if self._rotate:  # one servo per read-back, in turn (see _fit_to_bus)
+        if self.log.read_one:  # one servo per read-back, in turn (see _fit_to_bus)
             on = np.flatnonzero(read)
             if on.size:
                 only = int(on[self._turn % on.size])
