@@ -34,6 +34,8 @@ TEXT = "Mama made Bob a bamboo map, and Pam bought a plum pie."
 LOAD_S = 8.0
 #: The wire's rounding: goals are whole ticks.
 TICK = 1.0
+#: Fewest goals per channel for the check to mean something (10 Hz over the ~4.5 s).
+MIN_GOALS = 45
 
 BURN = ("import time\nt = time.monotonic() + {s}\nwhile time.monotonic() < t:\n"
         "    pass\n")
@@ -109,7 +111,10 @@ def test_no_goal_on_the_wire_outruns_the_slew_limit_under_starvation(reader):
     worst = {}
     for c in rig.channels:
         goals = rec.goals_of(c.id)
-        assert goals.shape[0] > 100, c.name
+        # enough goals, over the whole line, to see a jump: a starved streamer fits its
+        # goals to the slow reads (every 2nd–4th frame), so 95–250 per channel are seen
+        assert goals.shape[0] >= MIN_GOALS, (c.name, goals.shape[0])
+        assert goals[-1, 0] - goals[0, 0] >= utt.duration, (c.name, goals[[0, -1], 0])
         bad = over_slew_steps(goals, c.max_velocity)
         checked += goals.shape[0] - 1
         worst[c.name] = [(round(float(goals[k, 0] - goals[k - 1, 0]) * 1000, 2),
