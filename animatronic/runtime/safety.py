@@ -35,6 +35,14 @@ SETTLE_S = 0.5
 #: five 20 ms pulse frames, so a horn still on its way gets there.
 OPEN_LOOP_HOLD_S = 0.1
 
+#: How many times its own length a ramp to neutral may take in wall time on a loaded
+#: host (its frames late) before it gives up short of neutral.
+LATE_FACTOR = 4.0
+#: Least time a ramp's step gets to move, from the proof of the goal before [periods].
+MIN_MOVE = 0.5
+#: Off neutral by less than this [units] is neutral: the wire carries whole units.
+HALF_UNIT = 0.5
+
 
 class Watchdog:
     """Watches the I/O loop's heartbeat from its own thread.
@@ -139,18 +147,28 @@ def ramp_to_neutral(bus: Bus, rig: Rig, previous: np.ndarray, rate: float, *,
     start = prev.copy()
     period = 1.0 / rate
     vmax = rig.max_velocity
-    # Bounded: the ramp, plus the time the slowest channel needs at its slew limit.
+    # Bounded: the ramp, plus the time the slowest channel needs at its slew limit — in
+    # the ramp's own frames, as its progress is (a loaded host's late frames stretch the
+    # ramp; a bound in wall time would cut it short of neutral), and in wall time at
+    # LATE_FACTOR × that (each frame's I/O is itself bounded by the bus's timeouts)
     limit_s = ramp_s + float(np.max(np.abs(start - neutral) / vmax)) + 1.0
+    limit_k = int(np.ceil(limit_s / period))
     t0 = last = time.monotonic()
     deadline = t0
     k = 0
     on = np.flatnonzero(bus.enabled)
     while True:
-        deadline += period
+        # a late frame still gives its step time to move: its goal leaves MIN_MOVE of a
+        # period after the last one was proven (else a host that starves the read-back
+        # sends the next goal at once, and the clamp lets it move almost nothing); and
+        # a frame more than a period late starts the frame clock again (no catching up)
+        deadline = max(deadline + period, last + MIN_MOVE * period)
         delay = deadline - time.monotonic()
         if delay > 0:
             time.sleep(delay)
         now = time.monotonic()
+        if now > deadline + period:
+            deadline = now
         # the ramp's own frames, not the wall clock, set how far along it is: the same
         # pose ramps down in the same goals every run (a late frame makes it later, never
         # steeper; the clamp still bounds each step by the time it really took)
@@ -169,7 +187,9 @@ def ramp_to_neutral(bus: Bus, rig: Rig, previous: np.ndarray, rate: float, *,
         only = int(on[k % on.size]) if one_at_a_time and on.size else None
         if bus.TELEMETRY and bus.read_status(errors=False, only=only).ok:
             last = time.monotonic()
-        if (w >= 1.0 and np.allclose(sent, neutral, atol=1e-6)) or now - t0 > limit_s:
+        if w >= 1.0 and np.all(np.abs(sent - neutral) < 1e-6):
+            break
+        if k >= limit_k or now - t0 > LATE_FACTOR * limit_s:
             break
         if abort is not None and abort.is_set():
             break
@@ -246,7 +266,7 @@ def short_of_neutral(rig: Rig, last: np.ndarray) -> str:
     """An error line when the ramp's last goals are not neutral (it ran out of time: its
     steps had too little of each frame), naming the channel furthest off; else ""."""
     off = np.abs(np.asarray(last, dtype=float) - rig.neutral)
-    if np.allclose(off, 0.0, atol=1e-6):
+    if np.all(off < HALF_UNIT):  # the wire carries whole units: this is neutral there
         return ""
     j = int(np.argmax(off / (rig.upper - rig.lower)))
     c = rig.channels[j]

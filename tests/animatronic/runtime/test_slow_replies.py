@@ -180,9 +180,10 @@ def test_a_servo_unplugged_while_asked_in_turn_is_found_and_the_mouth_stops_safe
 
 def test_the_ramp_to_neutral_asks_one_servo_in_turn_as_the_line_did(tmp_path):
     """The Maestro with replies 3 ms late, the mouth 60 % of the way to its limits: a ramp
-    that read every servo after each goal (~11 ms, more than a frame) left each step almost
-    no time and crawled; asking one servo in turn, it reaches neutral at most twice as slow
-    as the rig's ramp asks, nothing on the wire over the slew limit."""
+    that reads every servo after each goal (~11 ms, more than a frame) gets its frames
+    late, each step half a frame to move, and reaches neutral later (it once crawled and
+    stopped short); asking one servo in turn, it reaches neutral at most twice as slow as
+    the rig's ramp asks, nothing on the wire over the slew limit."""
     rig_path = shipped_rig_path("maestro-skull")
     rig = load_rig(rig_path)
     far = rig.neutral + 0.6 * (rig.upper - rig.neutral)
@@ -205,8 +206,8 @@ def test_the_ramp_to_neutral_asks_one_servo_in_turn_as_the_line_did(tmp_path):
           f"every servo {took[False][0]:.2f} s, {took[False][1]:.0f} µs short")
     t, off, said = took[True]
     assert off <= 1e-6 and said == "" and t <= 2 * rig.safety.neutral_ramp_s + SETTLE_S + 0.1
-    assert took[False][0] > t + 0.3, took  # (what the line's rotation saves here)
-    assert took[False][1] < 1.0 or "ran out of time" in took[False][2], took  # (said)
+    assert took[False][0] > t + 0.1, took  # (what the line's rotation saves here)
+    assert took[False][1] < 0.5 and took[False][2] == "", took  # (later, but there)
     for j, c in enumerate(rig.channels):  # (on the wire in quarter-µs; 0 = pulses off)
         goals = wire.goals_of(c.id)
         goals = goals[goals[:, 1] > 0]
@@ -234,3 +235,45 @@ def test_say_on_a_slow_maestro_ends_at_neutral_from_a_pose_far_from_it(tmp_path,
         g = rec.goals_of(c.id)
         g = g[g[:, 1] > 0]
         assert abs(g[-1, 1] / 4.0 - c.neutral) <= 1.0, (c.name, g[-1, 1] / 4.0)
+
+
+
+def test_a_ramp_to_neutral_whose_frames_come_late_takes_longer_and_gets_there(sim_rig_path,
+                                                                            tmp_path):
+    """A host so loaded that each of the ramp's frames takes 35 ms (here its heartbeat
+    holds each frame up, between the goal and the read that proves it): the ramp goes on
+    in its own frames, later, to neutral. It once stopped at a bound in wall time: each
+    goal left at once after the late read's reply, the clamp let it move almost nothing,
+    and `say` said "the ramp to neutral ran out of time" (exit 1) on a loaded CI."""
+    rig = load_rig(sim_rig_path)
+    far = rig.neutral + 0.6 * (rig.upper - rig.neutral)
+    travel = float(np.max(np.abs(far - rig.neutral) / rig.max_velocity))
+    wall_bound = rig.safety.neutral_ramp_s + travel + 1.0  # (the old bound, wall time)
+    frames = 0
+
+    def late() -> None:
+        nonlocal frames
+        frames += 1
+        time.sleep(0.035)
+
+    with slow_sim(sim_rig_path, tmp_path, 0.0) as sim:
+        bus = open_bus(rig, port=sim[0])
+        try:
+            bus.connect()
+            bus.write_goals(far)
+            time.sleep(0.3)
+            t0 = time.monotonic()
+            last = ramp_to_neutral(bus, rig, far, 100.0, beat=late)
+            took = time.monotonic() - t0
+        finally:
+            bus.close()
+    wire = sim[1]
+    print(f"ramp to neutral, frames 35 ms late: {took:.2f} s, {frames} frames (the rig "
+          f"asks {rig.safety.neutral_ramp_s} s; the old wall bound {wall_bound:.2f} s)")
+    assert took > wall_bound, took  # (what cut it short before)
+    assert frames < 1.5 * rig.safety.neutral_ramp_s * 100.0, frames  # it did not crawl
+    assert short_of_neutral(rig, last) == "" and np.abs(last - rig.neutral).max() < 1e-6
+    for c in rig.channels:
+        goals = wire.goals_of(c.id)
+        assert abs(goals[-1, 1] - c.neutral) <= 1.0, (c.name, goals[-1, 1])
+        assert over_slew_steps(goals, c.max_velocity).size == 0, c.name
