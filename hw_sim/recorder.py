@@ -128,9 +128,12 @@ class Recorder:
         g = self.goals
         return g[g[:, 1] == ident][:, [0, 2]]
 
-    def times(self, since: float | None = None) -> np.ndarray:
-        """The 1 kHz grid from start (or from ``since``, on the same grid) to stop (or now)."""
+    def times(self, since: float | None = None, until: float | None = None) -> np.ndarray:
+        """The 1 kHz grid from start (or from ``since``, on the same grid) to stop (or now;
+        or ``until``, if sooner)."""
         end = self.t_stop if self.t_stop is not None else time.monotonic()
+        if until is not None:
+            end = min(end, until)
         k0 = 0 if since is None else max(int(np.ceil((since - self.t_start) * SAMPLE_RATE)), 0)
         n = max(int((end - self.t_start) * SAMPLE_RATE) + 1 - k0, 1)
         return self.t_start + (k0 + np.arange(n)) / SAMPLE_RATE
@@ -144,15 +147,18 @@ class Recorder:
                   for ident, fn in sorted(self._sources.items())]
         return np.concatenate(blocks) if blocks else np.zeros((0, 3))
 
-    def positions_of(self, ident: int, since: float | None = None) -> np.ndarray:
-        """(M, 2) t, position of one id on the 1 kHz grid (from ``since`` on: a live
-        recording of hours need not be computed whole for its last seconds)."""
+    def positions_of(self, ident: int, since: float | None = None,
+                     until: float | None = None) -> np.ndarray:
+        """(M, 2) t, position of one id on the 1 kHz grid (from ``since`` on, up to
+        ``until``: a live recording of hours need not be computed whole for a few seconds)."""
         if self._frozen is None and ident in self._sources:
-            t = self.times(since)
+            t = self.times(since, until)
             return np.column_stack([t, self._sources[ident](t)])
         p = self.positions
         p = p[p[:, 1] == ident][:, [0, 2]]
-        return p if since is None else p[p[:, 0] >= since]
+        if since is not None:
+            p = p[p[:, 0] >= since]
+        return p if until is None else p[p[:, 0] <= until]
 
     # --- files ---------------------------------------------------------------------------
     def _arrays(self) -> dict[str, np.ndarray]:

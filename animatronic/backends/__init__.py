@@ -17,10 +17,10 @@ from ..errors import BusError, LimitError, PortLost
 from .base import Bus, Telemetry
 from .dmx import open_dmx_bus
 from .kinds import backend_for
-from .sim import open_sim_bus, physical_trace
+from .sim import open_sim_bus, physical_trace, recorded_trace
 
 __all__ = ["Bus", "BusError", "LimitError", "PortLost", "Telemetry", "open_bus",
-           "physical_trace"]
+           "physical_trace", "recorded_trace"]
 
 
 def open_bus(rig: Rig, *, port: str | None = None, faults: hw_sim.Faults | None = None

@@ -10,6 +10,7 @@ a Mini SSC, their horns at neutral.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -104,17 +105,24 @@ def open_sim_bus(rig: Rig, faults: hw_sim.Faults | None = None) -> Bus:
     return bus
 
 
-def physical_trace(bus: Bus, since: float | None = None
+def physical_trace(bus: Bus, since: float | None = None, until: float | None = None
                    ) -> tuple[np.ndarray, np.ndarray] | None:
     """The in-process simulator's 1 kHz physical positions ``(times (N,) monotonic, (N, C))``
-    in servo units (from monotonic time ``since`` on), or None when the bus has no
-    simulator behind it (or it recorded none)."""
-    rec = getattr(bus.sim, "recorder", None)
+    in servo units (from monotonic time ``since`` on, up to ``until``), or None when the
+    bus has no simulator behind it (or it recorded none)."""
+    return recorded_trace(getattr(bus.sim, "recorder", None), bus.ids, bus.WIRE_PER_UNIT,
+                          since, until)
+
+
+def recorded_trace(rec: Any, ids: Sequence[int], wire_per_unit: float,
+                   since: float | None = None, until: float | None = None
+                   ) -> tuple[np.ndarray, np.ndarray] | None:
+    """:func:`physical_trace` from a simulator's recorder (kept after its bus closed)."""
     if rec is None:
         return None
-    traces = [rec.positions_of(cid, since) for cid in bus.ids]
+    traces = [rec.positions_of(cid, since, until) for cid in ids]
     if any(tp.size == 0 for tp in traces):
         return None
     n = min(tp.shape[0] for tp in traces)
-    values = np.column_stack([tp[:n, 1] for tp in traces]) / bus.WIRE_PER_UNIT
+    values = np.column_stack([tp[:n, 1] for tp in traces]) / wire_per_unit
     return traces[0][:n, 0], values

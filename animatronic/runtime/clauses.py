@@ -33,7 +33,7 @@ from .audio import AudioOutput
 from .line import END_OF_LINE, LineResult
 from .report import jitter_stats, offset_stats, plan_off_speech
 from .safety import at_neutral, release_torque, reopen, rest_at_neutral
-from .stream import RunLog
+from .stream import Held, RunLog
 
 #: How long the player waits for the next part before giving up [s].
 CLAUSE_TIMEOUT_S = 30.0
@@ -51,10 +51,9 @@ AHEAD = 4
 TIMED_OUT = "synthesis timed out"
 
 #: ``play(utterance, servo_track, stop, held, offset) -> LineResult``: one part, ending
-#: held; ``held`` = (goals, monotonic time) the last part left the mouth holding (None for
+#: held; ``held`` = where the last part left the mouth holding (:class:`Held`; None for
 #: the first), ``offset`` = where the part starts in the text's audio [s].
-Play = Callable[[Utterance, ServoTrack, threading.Event,
-                 "tuple[np.ndarray, float] | None", float], LineResult]
+Play = Callable[[Utterance, ServoTrack, threading.Event, "Held | None", float], LineResult]
 
 
 @dataclass
@@ -276,7 +275,7 @@ def play_clauses(source: ClauseSource, play: Play, stop: threading.Event, *,
     that ends normally leaves the mouth holding its last pose."""
     line = SpokenLine()
     offset = 0.0
-    held: tuple[np.ndarray, float] | None = None
+    held: Held | None = None
     try:
         while True:
             if stop.is_set() and line.results:
@@ -294,7 +293,7 @@ def play_clauses(source: ClauseSource, play: Play, stop: threading.Event, *,
             log = result.log
             if log.frame_goals:
                 line.last_goals = log.frame_goals[-1]
-                held = (log.frame_goals[-1], log.frame_t[-1])
+                held = Held(log.frame_goals[-1], log.frame_t[-1], log)
             if log.end_reason != END_OF_LINE:
                 line.reason = log.end_reason
                 line.neutral_reached = log.neutral_reached

@@ -29,12 +29,12 @@ import numpy as np
 from calib import Rig, ServoTrack
 from lipmodel import Phoneme
 
-from ..backends import Bus, physical_trace
+from ..backends import Bus, physical_trace, recorded_trace
 from ..errors import EXIT_FAULT, EXIT_OK, EXIT_SIGINT, EXIT_SIGTERM
 from .audio import AudioOutput, open_audio
 from .clock import AudioClock
 from .report import build_report
-from .stream import RunLog, Stopped, StreamConfig, Streamer
+from .stream import Held, RunLog, Stopped, StreamConfig, Streamer
 
 #: How long the in-process simulator's 1 kHz recording is given to cover the last frames.
 SIM_RECORD_TAIL_S = 0.05
@@ -86,7 +86,7 @@ def play_line(bus: Bus, rig: Rig, servo: ServoTrack, samples: np.ndarray, sample
               phonemes: Sequence[Phoneme] = (), text: str = "",
               wav: str | Path | None = None, stop_reason: str | None = None,
               say: Callable[[str], None] | None = None,
-              held: tuple[np.ndarray, float] | None = None,
+              held: Held | tuple[np.ndarray, float] | None = None,
               output: AudioOutput | None = None, offset: float = 0.0) -> LineResult:
     """Play ``samples`` on the output ``audio`` (``none | default | DEVICE``) and stream
     ``servo`` on its clock over ``bus`` (connected here if it is not), then measure.
@@ -96,8 +96,9 @@ def play_line(bus: Bus, rig: Rig, servo: ServoTrack, samples: np.ndarray, sample
     ``duration``: how much audio the line lasts (default: all of ``samples``);
     ``report_duration``: the part of it the report counts as said (default ``duration``).
     ``stop``: set from anywhere to end the line early, safely (``stop_reason`` names it in
-    the log). ``wav``: also write what was played. ``held``: (goals, monotonic time) the
-    previous clause ended holding, to go on from at once.
+    the log). ``wav``: also write what was played. ``held``: (goals, monotonic time[, log]) the
+    previous clause ended holding (:class:`Held`), to go on from on its frame clock and
+    with its fit to the bus.
 
     ``output``: an audio output that is the caller's (a text said clause by clause is one
     continuous sound): ``samples`` must already be fed to it, starting at ``offset`` s of
@@ -129,7 +130,7 @@ def play_line(bus: Bus, rig: Rig, servo: ServoTrack, samples: np.ndarray, sample
         streamer = Streamer(bus, rig, servo, out.clock, config, stop=stop, say=say)
         if stop_reason is not None:
             streamer.stop_reason = stop_reason
-        streamer.held = held
+        streamer.held = None if held is None else Held(*held)
         holder: dict[str, Any] = {}
         done = threading.Event()
         began = time.monotonic()
@@ -155,10 +156,11 @@ def play_line(bus: Bus, rig: Rig, servo: ServoTrack, samples: np.ndarray, sample
         log: RunLog = holder["log"]
         if output is None or stop.is_set() or log.end_reason != END_OF_LINE:
             out.stop()
+        held_on = end == "hold" and log.end_reason == END_OF_LINE  # the next part is due
+        ended = time.monotonic()
         physical = None
-        if bus.sim is not None:
-            if end != "hold":  # a held clause goes on at once: measure what is recorded
-                time.sleep(SIM_RECORD_TAIL_S)
+        if bus.sim is not None and not held_on:
+            time.sleep(SIM_RECORD_TAIL_S)
             physical = physical_trace(bus, since=began)
         args = {"log": log, "rig": rig, "servo_track": streamer.track,
                 "audio_start": out.start_monotonic,
@@ -167,8 +169,21 @@ def play_line(bus: Bus, rig: Rig, servo: ServoTrack, samples: np.ndarray, sample
                 "physical_source": "hw_sim physical position (1 kHz)"
                 if physical is not None else "", "audio_name": out.name, "text": text,
                 "open_loop": bus.OPEN_LOOP, "readback_is_motion": not bus.OPEN_LOOP}
-        held_on = end == "hold" and log.end_reason == END_OF_LINE  # the next part is due
-        report = (lambda: build_report(**args)) if held_on else build_report(**args)
+        if held_on:
+            # the next part is due: its report, and the simulator's trace of it (up to
+            # now), are made when first read (after the text), not in the way
+            rec = getattr(bus.sim, "recorder", None)  # (kept: the bus may close first)
+            ids, wire = bus.ids, bus.WIRE_PER_UNIT
+
+            def report() -> dict:
+                if rec is not None:
+                    trace = recorded_trace(rec, ids, wire, since=began, until=ended)
+                    args["physical"] = trace
+                    args["physical_source"] = ("hw_sim physical position (1 kHz)"
+                                               if trace is not None else "")
+                return build_report(**args)
+        else:
+            report = build_report(**args)
         return LineResult(report, log, exit_code(log), out.start_monotonic,
                           out.clock.started,
                           min(duration, max(0.0, out.clock.now() - offset)))

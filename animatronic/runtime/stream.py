@@ -23,6 +23,7 @@ import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 
@@ -155,6 +156,9 @@ class RunLog:
     goal_every: int = 1
     #: each read-back asked one servo, in turn (a bus whose read of all is most of a frame)
     read_one: bool = False
+    #: (dead time of a read-back of every servo, of one servo or None) the fit to the bus
+    #: was decided on [s] (None: no fit; a part going on from this one keeps it)
+    fit: tuple[float, float | None] | None = None
     neutral_reached: bool = False
     torque_released: bool = False
 
@@ -168,6 +172,15 @@ class RunLog:
     @property
     def frames_sent(self) -> int:
         return len(self.frame_t)
+
+
+class Held(NamedTuple):
+    """Where a part that goes on from the one before starts: the goals the servos are
+    heading for, when they left (monotonic), and that part's log (its fit to the bus)."""
+
+    goals: np.ndarray
+    t: float
+    log: RunLog | None = None
 
 
 class Stopped(Exception):
@@ -232,7 +245,9 @@ class Streamer:
         self.stop_reason = "stopped by signal"
         #: (goals, monotonic time sent) a previous clause left the mouth holding: this line
         #: goes on from there at once (None: from where the servos are read to be)
-        self.held: tuple[np.ndarray, float] | None = None
+        self.held: Held | None = None
+        self._hold_end = False  # (run's end is "hold": the next part takes the next frame)
+        self._fit_kept = False  # (the fit is the held part's before)
         hold = HOLD_AFTER_FRAMES * self.period
         self.watchdog = Watchdog(hold, RELEASE_AFTER_S, self._watchdog_release,
                                  period=max(0.01, 0.5 * hold))  # not a wake-up per frame
@@ -258,6 +273,7 @@ class Streamer:
             self.log.event("audio started")
             self._stream(duration)
 
+        self._hold_end = end == "hold"
         return self._run(body, end)
 
     def _fit_to_bus(self) -> None:
@@ -267,29 +283,40 @@ class Streamer:
         each read-back asks one servo, in turn, if that is much quicker; where the read is
         still most of a frame, goals move every N-th frame. Said when it costs much. Not
         for shows (frame-locked or chasing timecode), whose goals are their own frames."""
-        if (not self.bus.TELEMETRY or not self._read_costs or self.cfg.locked
-                or self.cfg.follow):
+        if not self.bus.TELEMETRY or self.cfg.locked or self.cfg.follow:
             return
         def dead_of(read: float) -> float:  # what no step may use of a goal's time [s]
             return PROOF_MARGIN * read + self._write_cost
 
-        # where a held part goes on, its audio is playing and its first frame is due: the
-        # reads it has (and two of one servo) must do
-        reads = FIT_READS if self.held is None else 2
-        for _ in range(reads - len(self._read_costs)):  # (each proves the last goal)
-            if not self._read_back():
-                break
-        dead = dead_of(float(np.median(self._read_costs)))
         base = self.period
         most = (1.0 - MOVE_EVERY_BELOW) * base  # a read longer than this is most of a frame
-        if dead > most and self.bus.enabled.sum() > 1:
-            # a read of every servo is most of a frame: where a read of one is much less
-            # (a bus that asks each servo in turn), each read-back asks one servo, in turn
-            one = self._one_read_cost(reads)
-            if one is not None and dead_of(one) < ONE_SERVO_GAIN * dead:
-                self.log.read_one = True
-                dead = dead_of(one)
-                self.log.event("each read-back asks one servo, in turn")
+        # a part that goes on from a held one keeps its fit: the same bus, measured
+        # moments ago — no reads in the way of its first frame (its audio is playing),
+        # and no change of pace mid-text on a read a busy host slowed
+        prior = self.held.log.fit if self.held is not None and self.held.log else None
+        if prior is None:
+            if not self._read_costs:
+                return
+            reads = FIT_READS if self.held is None else 2
+            for _ in range(reads - len(self._read_costs)):  # (each proves the last goal)
+                if not self._read_back():
+                    break
+            dead_all, dead_one = dead_of(float(np.median(self._read_costs))), None
+            if dead_all > most and self.bus.enabled.sum() > 1:
+                one = self._one_read_cost(reads)
+                dead_one = None if one is None else dead_of(one)
+        else:
+            dead_all, dead_one = prior
+            self._fit_kept = True  # (the user was told of it at the first part)
+        self.log.fit = (dead_all, dead_one)
+        dead = dead_all
+        if (dead > most and self.bus.enabled.sum() > 1 and dead_one is not None
+                and dead_one < ONE_SERVO_GAIN * dead):
+            # a read of every servo is most of a frame, a read of one much less (a bus that
+            # asks each servo in turn): each read-back asks one servo, in turn
+            self.log.read_one = True
+            dead = dead_one
+            self.log.event("each read-back asks one servo, in turn")
         # the read is most of each frame: a goal every N-th frame keeps more of its time for
         # the step than a goal every frame keeps of its own (a 5 ms frame with a 3 ms read:
         # 70 % of the slew limits at half the rate, against 40 %)
@@ -349,7 +376,8 @@ class Streamer:
                 f"frame: the line {what} (a lower frame rate, or a USB adapter's latency "
                 "timer at 1 ms, gives more)")
         self.log.event(note)
-        self.say(note)
+        if not self._fit_kept:
+            self.say(note)
 
     def run_frames(self, frames: FrameQueue, end: str = "release") -> RunLog:
         """Stream frames as a live input makes them (a microphone's): pre-roll to neutral,
@@ -455,8 +483,11 @@ class Streamer:
             self._stream_locked(duration)
             return
         cfg, log = self.cfg, self.log
-        # going on from a held clause, the audio is already playing: the first frame at once
-        deadline = time.monotonic() - (self.period if self.held is not None else 0.0)
+        # going on from a held clause, the audio is already playing: the first frame a
+        # period after the last one of that clause (the frame clock runs on; at once if
+        # that is past)
+        deadline = (time.monotonic() if self.held is None
+                    else min(float(self.held[1]), time.monotonic()))
         last_audio, audio_moved = -1.0, time.monotonic()
         frame = 0
         while True:
@@ -489,6 +520,11 @@ class Streamer:
             except PortLost as e:
                 self._reconnect(e)
                 deadline = time.monotonic()
+                continue
+            if self._hold_end and a + self.period >= duration:
+                # the next frame is the next part's: it is made ready meanwhile (a new
+                # streamer, its reads) and sends it on this frame clock, not a period late
+                break
 
     def _stream_frames(self, frames: FrameQueue) -> None:
         """Each frame at its due time; one that is already a period late while a newer

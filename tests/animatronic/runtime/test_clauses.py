@@ -121,6 +121,7 @@ def test_a_long_text_streams_part_after_part_without_a_stall(tmp_path):
     assert c1["start_s"] == pytest.approx(c0["duration_s"], abs=1e-3)
     second = spoken.results[1].log
     streamed = [a for a in second.frame_audio if np.isfinite(a)]
+    print(f"next part went on {1000 * (streamed[0] - c1['start_s']):.1f} ms after its start")
     assert streamed[0] == pytest.approx(c1["start_s"], abs=0.03)  # went on at once
     # the report is the whole text's: the speech figure and the phonemes of both parts,
     # on the text's one clock (not the last part's alone)

@@ -26,7 +26,7 @@ from animatronic.cli import main
 from animatronic.runtime import StreamConfig, play_line
 from animatronic.runtime.prepare import prepare_text
 from animatronic.runtime.safety import SETTLE_S, ramp_to_neutral, short_of_neutral
-from animatronic.runtime.stream import FIT_READS, REPLAN_BELOW, SLOW_NOTE
+from animatronic.runtime.stream import FIT_READS, REPLAN_BELOW, SLOW_NOTE, Held
 from calib import load_rig
 from calib.rigfile import shipped_rig_path
 
@@ -277,3 +277,40 @@ def test_a_ramp_to_neutral_whose_frames_come_late_takes_longer_and_gets_there(si
         goals = wire.goals_of(c.id)
         assert abs(goals[-1, 1] - c.neutral) <= 1.0, (c.name, goals[-1, 1])
         assert over_slew_steps(goals, c.max_velocity).size == 0, c.name
+
+
+def test_a_part_that_goes_on_from_a_held_one_keeps_its_fit_to_the_bus(tmp_path):
+    """A text said in parts, on the Maestro with replies 2.5 ms late: the part that goes
+    on from a held one keeps that part's fit (one servo per read-back, the same speed),
+    takes no reads of its own to decide it (its audio is playing, its first frame due),
+    and the user is told once — it once re-decided on two reads, and a read a busy host
+    slowed switched the text to a goal every 2nd frame mid-way."""
+    rig_path = shipped_rig_path("maestro-skull")
+    rig = load_rig(rig_path)
+    lines = [prepare_text(t, rig) for t in ("Bob bought a map.", "Pam made a plum pie.")]
+    said: list[str] = []
+    with slow_sim(rig_path, tmp_path, 0.0025) as sim:
+        bus = open_bus(rig, port=sim[0])
+        try:
+            bus.connect()
+            results, held = [], None
+            for k, line in enumerate(lines):
+                utt = line.utterance
+                res = play_line(bus, rig, line.servo, utt.audio, utt.sample_rate,
+                                audio="none", end="hold" if k == 0 else "release",
+                                held=held, say=said.append)
+                results.append(res)
+                log = res.log
+                held = Held(log.frame_goals[-1], log.frame_t[-1], log)
+        finally:
+            bus.close()
+    first, second = (r.log for r in results)
+    assert first.read_one and first.fit is not None, first.events
+    assert second.fit == first.fit and second.read_one and second.speed == first.speed
+    assert second.goal_every == first.goal_every == 1
+    assert len([s for s in said if "latency timer" in s]) == 1, said
+    # one read before its first goal (where the servos are, proving the held goal), none
+    # to decide the fit on (the first part took 1 + FIT_READS + FIT_READS of one servo)
+    before = [t for t in second.telemetry_t if t < second.frame_t[0]]
+    assert len(before) == 1, len(before)
+    assert results[1].code == 0 and results[1].report["end"]["neutral_reached"]
