@@ -81,6 +81,8 @@ ONE_SERVO_GAIN = 0.7
 #: Reads the fit to the bus is decided on — of every servo, and of one: a decision for the
 #: whole line, so the median of a few, not one or two a busy host slowed.
 FIT_READS = 5
+#: How fast the aim (clock read → goal on its way) follows each frame's own (1 = at once).
+AIM_GAIN = 0.2
 SLOW_NOTE = 0.7
 #: Frame rates the streamer runs at [Hz]: below 1 a mouth cannot follow speech; above 1000
 #: the sleep between frames is shorter than the OS timer's slack.
@@ -248,6 +250,8 @@ class Streamer:
         self.held: Held | None = None
         self._hold_end = False  # (run's end is "hold": the next part takes the next frame)
         self._fit_kept = False  # (the fit is the held part's before)
+        #: how long after the audio clock is read a frame's goal leaves [s] (smoothed)
+        self._aim = 0.0
         hold = HOLD_AFTER_FRAMES * self.period
         self.watchdog = Watchdog(hold, RELEASE_AFTER_S, self._watchdog_release,
                                  period=max(0.01, 0.5 * hold))  # not a wake-up per frame
@@ -510,13 +514,16 @@ class Streamer:
                 last_audio, audio_moved = a, t
             elif t - audio_moved > cfg.audio_stall_s:
                 raise Stopped(f"audio clock stalled at {a:.3f} s")
-            target = self.ahead.sample(a)
+            # aimed at when the goal will leave (after the read that proves the last one,
+            # and the write), not when the clock was read: ~1 ms of motion behind the plan
+            target = self.ahead.sample(a + self._aim)
             try:
                 self._send(target, deadline, audio=a)
                 frame += 1
+                self._aim += AIM_GAIN * (min(log.frame_t[-1] - t, self.period) - self._aim)
                 # (the next frame's target matters only after a goal that held still)
-                self._after_send(frame, deadline + self.period,
-                                 None if self._moved else self.ahead.sample(a + self.period))
+                self._after_send(frame, deadline + self.period, None if self._moved
+                                 else self.ahead.sample(a + self.period + self._aim))
             except PortLost as e:
                 self._reconnect(e)
                 deadline = time.monotonic()
