@@ -154,8 +154,10 @@ class Rig:
         raise RigError(f"no channel {name!r}; expected one of: {', '.join(self.names)}",
                        source=str(self.path or self.name), field="channel")
 
-    @property
+    @functools.cached_property
     def uses_landmarks(self) -> bool:
+        """Whether any source is measured on the lip surface (asked once per audio block
+        by the microphone's mapping: worked out once)."""
         return any(c.source.uses_landmarks for c in self.channels)
 
     @functools.cached_property
