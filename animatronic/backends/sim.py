@@ -105,13 +105,13 @@ def open_sim_bus(rig: Rig, faults: hw_sim.Faults | None = None) -> Bus:
     return bus
 
 
-def physical_trace(bus: Bus, since: float | None = None, until: float | None = None
+def physical_trace(bus: Bus, since: float | None = None
                    ) -> tuple[np.ndarray, np.ndarray] | None:
     """The in-process simulator's 1 kHz physical positions ``(times (N,) monotonic, (N, C))``
-    in servo units (from monotonic time ``since`` on, up to ``until``), or None when the
-    bus has no simulator behind it (or it recorded none)."""
+    in servo units (from monotonic time ``since`` on), or None when the bus has no
+    simulator behind it (or it recorded none)."""
     return recorded_trace(getattr(bus.sim, "recorder", None), bus.ids, bus.WIRE_PER_UNIT,
-                          since, until)
+                          since)
 
 
 def recorded_trace(rec: Any, ids: Sequence[int], wire_per_unit: float,

@@ -21,6 +21,7 @@ import threading
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -158,33 +159,31 @@ def play_line(bus: Bus, rig: Rig, servo: ServoTrack, samples: np.ndarray, sample
             out.stop()
         held_on = end == "hold" and log.end_reason == END_OF_LINE  # the next part is due
         ended = time.monotonic()
-        physical = None
-        if bus.sim is not None and not held_on:
-            time.sleep(SIM_RECORD_TAIL_S)
-            physical = physical_trace(bus, since=began)
+        rec = getattr(bus.sim, "recorder", None)  # (kept: the bus may close before a report)
+        ids, wire = bus.ids, bus.WIRE_PER_UNIT
         args = {"log": log, "rig": rig, "servo_track": streamer.track,
                 "audio_start": out.start_monotonic,
                 "audio_duration": duration if report_duration is None else report_duration,
-                "rate": config.rate, "phonemes": phonemes, "physical": physical,
-                "physical_source": "hw_sim physical position (1 kHz)"
-                if physical is not None else "", "audio_name": out.name, "text": text,
-                "open_loop": bus.OPEN_LOOP, "readback_is_motion": not bus.OPEN_LOOP}
-        if held_on:
-            # the next part is due: its report, and the simulator's trace of it (up to
-            # now), are made when first read (after the text), not in the way
-            rec = getattr(bus.sim, "recorder", None)  # (kept: the bus may close first)
-            ids, wire = bus.ids, bus.WIRE_PER_UNIT
+                "rate": config.rate, "phonemes": phonemes, "audio_name": out.name,
+                "text": text, "open_loop": bus.OPEN_LOOP,
+                "readback_is_motion": not bus.OPEN_LOOP}
 
-            def report() -> dict:
-                if rec is not None:
-                    trace = recorded_trace(rec, ids, wire, since=began, until=ended)
-                    args["physical"] = trace
-                    args["physical_source"] = ("hw_sim physical position (1 kHz)"
-                                               if trace is not None else "")
-                return build_report(**args)
+        def report(until: float | None = None) -> dict:
+            physical = (None if rec is None
+                        else recorded_trace(rec, ids, wire, since=began, until=until))
+            return build_report(**args, physical=physical,
+                                physical_source="hw_sim physical position (1 kHz)"
+                                if physical is not None else "")
+
+        if held_on:
+            # the next part is due: its report, and the simulator's trace up to now, are
+            # made when first read (after the text), not in the way of its first frame
+            made: dict[str, Any] | Callable[[], dict[str, Any]] = partial(report, ended)
         else:
-            report = build_report(**args)
-        return LineResult(report, log, exit_code(log), out.start_monotonic,
+            if rec is not None:
+                time.sleep(SIM_RECORD_TAIL_S)
+            made = report()
+        return LineResult(made, log, exit_code(log), out.start_monotonic,
                           out.clock.started,
                           min(duration, max(0.0, out.clock.now() - offset)))
     finally:
