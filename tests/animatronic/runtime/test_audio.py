@@ -59,7 +59,10 @@ def test_virtual_card_that_runs_dry_keeps_when_its_first_sample_played():
     card.end_of_input()
     assert card.wait(2.0)
     (f0, m0), last = card.played[0], card.played[-1]
-    assert f0 == 0 and card.start_monotonic == pytest.approx(m0, abs=0.002)
+    # sample 0 is recorded no earlier than the start, and only as late as the card's
+    # thread woke for it (a loaded CI host: 2.8 ms); counting the ~0.15 s dry spell
+    # into the start would put it after m0
+    assert f0 == 0 and m0 - 0.05 < card.start_monotonic <= m0 + 1e-4
     # the second part played after the pause: later than the clock's audio time says
     assert last[1] - m0 >= last[0] / sr + 0.1
     card.close()
