@@ -33,7 +33,8 @@ def clamp_step(rig: Rig, previous, target, dt: float) -> tuple[np.ndarray, np.nd
     finite = np.isfinite(tgt)
     want = np.where(finite, tgt, prev)
     step = rig.max_velocity * max(float(dt), 0.0) if np.isfinite(dt) else rig.max_velocity * 0.0
-    sent = np.clip(want, prev - step, prev + step)
-    sent = np.clip(sent, rig.lower, rig.upper)
+    # (minimum/maximum: np.clip's dispatch costs more than the sums on a frame's C values)
+    sent = np.minimum(np.maximum(want, prev - step), prev + step)
+    sent = np.minimum(np.maximum(sent, rig.lower), rig.upper)
     clamped = ~finite | (np.abs(sent - np.where(finite, tgt, 0.0)) > CLAMP_TOL)
     return sent, clamped

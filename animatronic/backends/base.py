@@ -238,13 +238,13 @@ class Bus(abc.ABC):
         if v.shape != (len(self.channels),):
             raise BusError(f"expected {len(self.channels)} goals, got shape {v.shape}",
                            field="goals")
-        bad = ~np.isfinite(v) | (v < self.lower - 1e-6) | (v > self.upper + 1e-6)
-        bad &= self.enabled
-        if bad.any():
+        inside = np.minimum(np.maximum(v, self.lower), self.upper)  # (NaN stays NaN)
+        if not (np.abs(inside - v) <= 1e-6)[self.enabled].all():
+            bad = ~(np.abs(inside - v) <= 1e-6) & self.enabled
             i = int(np.argmax(bad))
             raise LimitError(f"goal {v[i]:g} outside {self.lower[i]:g} … {self.upper[i]:g}",
                              field=f"channels.{self.names[i]}")
-        return np.clip(v, self.lower, self.upper)
+        return inside
 
     def _unread(self) -> tuple[np.ndarray, np.ndarray]:
         """A read-back's (C,) positions and errors before anything is read: NaN and 0."""

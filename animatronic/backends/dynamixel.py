@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import contextlib
 import math
+import struct
 import time
 import tomllib
 from collections.abc import Sequence
@@ -257,13 +258,12 @@ class DynamixelBus(SdkBus):
         if not mask.any():
             return
         self._keep_watchdog()
-        # GroupSyncWrite's parameter block (id + 4 bytes LE per servo), built in numpy and
+        # GroupSyncWrite's parameter block (id + 4 bytes LE per servo), packed at once and
         # handed to the SDK's own sync-write transmitter in one call.
-        ids = self._ids_u8[mask]
-        block = np.empty((ids.size, 5), dtype=np.uint8)
-        block[:, 0] = ids
-        block[:, 1:] = np.rint(values[mask]).astype("<i4").view(np.uint8).reshape(-1, 4)
-        param = block.ravel().tolist()
+        on = mask.tolist()
+        goals = np.rint(values).astype(np.int64).tolist()
+        pairs = [x for i, g, m in zip(self.ids, goals, on, strict=True) if m for x in (i, g)]
+        param = list(struct.pack("<" + "Bi" * (len(pairs) // 2), *pairs))
         addr, size = self.table["control_table"]["goal_position"]
         result = self._io(self._ph.syncWriteTxOnly, self._port, addr, size, param,
                           len(param))

@@ -1,7 +1,7 @@
 """A puppeteer's microphone: a sounddevice input stream drives the mouth live.
 
-The input callback copies each block (and keeps it in a ring for the monitor output); a
-worker thread turns blocks into lip frames with :class:`lipmodel.speech.acoustic.
+The input callback copies each block (and keeps it in a ring for the monitor output); the
+streamer's own thread, when it wants the next frame, turns the blocks into lip frames with :class:`lipmodel.speech.acoustic.
 AcousticFollower` (loudness → jaw, spectral shape → rounding / spreading and lip opening,
 pauses and murmurs → closed lips), maps them through the rig's sources and tables, and
 queues each servo frame with the time it should leave — a block after its sound, on the
@@ -97,7 +97,13 @@ class ServoMap:
         self.lo, self.span = rng[:, 0], rng[:, 1] - rng[:, 0]
         xs = self.lo[:, None] + self.span[:, None] * np.linspace(0.0, 1.0, self.GRID)
         self.ys = np.stack([ch.to_servo(xs[c]) for c, ch in enumerate(rig.channels)])
-        self._rows = np.arange(len(rig.channels))
+        self._flat = self.ys.ravel()
+        self._row0 = np.arange(len(rig.channels)) * self.GRID  # each table's start in _flat
+        # linear sources straight to grid positions: u = P @ W' + c' (one product a frame)
+        w, _, const = rig.source_weights
+        scale = (self.GRID - 1) / self.span
+        self._w, self._c = w * scale, (const - self.lo) * scale
+        self._lower, self._upper = rig.lower, rig.upper
 
     def sources(self, params: np.ndarray) -> np.ndarray:
         """Each channel's source value (k, C)."""
@@ -108,12 +114,17 @@ class ServoMap:
         return params @ w + const
 
     def __call__(self, params: np.ndarray) -> np.ndarray:
-        u = (self.sources(params) - self.lo) / self.span * (self.GRID - 1)
+        if self.rig.uses_landmarks:
+            u = (self.sources(params) - self.lo) * ((self.GRID - 1) / self.span)
+        else:
+            u = params @ self._w + self._c
         u = np.minimum(np.maximum(u, 0.0), self.GRID - 1.0)  # the tables hold their ends
         i = np.minimum(u.astype(np.int64), self.GRID - 2)
         f = u - i
-        out = self.ys[self._rows, i] * (1.0 - f) + self.ys[self._rows, i + 1] * f
-        return np.minimum(np.maximum(out, self.rig.lower), self.rig.upper)
+        at = i + self._row0
+        y0 = self._flat[at]
+        out = y0 + (self._flat[at + 1] - y0) * f
+        return np.minimum(np.maximum(out, self._lower), self._upper)
 
 
 class MicInput:
@@ -136,7 +147,6 @@ class MicInput:
         self.adc_base: float | None = None
         self._outliers = 0
         self._blocks: queue.SimpleQueue = queue.SimpleQueue()
-        self._stop = threading.Event()
         self.overflows = 0
         self.errors: list[str] = []
         self.jaw = jaw_channel(rig, np.zeros((1, len(rig.channels))))
@@ -151,7 +161,8 @@ class MicInput:
             what = "default input" if config.device is None else f"input {config.device!r}"
             raise AudioUnavailable(f"cannot open {what}: {e}", field="--input") from None
         self.name = str(self.sd.query_devices(self.stream.device)["name"])
-        self._worker = threading.Thread(target=self._work, name="mic-analysis", daemon=True)
+        frames.source = self  # the streamer's thread makes the frames as it takes them
+        self._next_due: float | None = None  # when the next frame to be made is due
         self._offset: float | None = None  # time.monotonic() − PortAudio's clock
         self._synced = 0.0
         #: per block: how long after its last sample reached the ADC it reached us [s]
@@ -180,51 +191,68 @@ class MicInput:
         self.total = pos + frames
         self._blocks.put((time.monotonic(), float(adc), pos, x.copy()))
 
-    # -- the worker: analysis and mapping, one block at a time ------------------------------
-    def _work(self) -> None:
-        f = self.follower
-        while not self._stop.is_set():
-            try:
-                arrived, adc, pos, x = self._blocks.get(timeout=0.1)
+    # -- the analysis: in the streamer's thread, when it wants the next frame ----------
+    def fill(self, frames: FrameQueue, timeout: float) -> None:
+        """Turn the blocks that have come into frames (the queue asks when it is empty).
+        The next frame's due time is known a frame ahead and its block has nearly always
+        come by then, so this first sleeps until it: one wake-up per frame both makes the
+        frame and sends it (a worker thread woken by each block, handing each frame on to
+        the streamer, cost a third of the session's CPU in wake-ups alone)."""
+        end = time.monotonic() + timeout
+        if self._next_due is not None:
+            delay = min(self._next_due, end) - time.monotonic()
+            if delay > 0:
+                time.sleep(delay)
+        try:
+            block = self._blocks.get_nowait()
+        except queue.Empty:
+            try:  # (late, or the first block: wait for it)
+                block = self._blocks.get(timeout=max(0.0, end - time.monotonic()))
             except queue.Empty:
-                continue
-            try:
-                n0 = f.count
-                params = f.push(x)
-                self.level_db, self.gate_open = f.level_db, f.gate_open
-                if not params.shape[0]:
-                    continue
-                values = self.to_servo(params)
-                self.jaw_value = float(values[-1, self.jaw])
-                now = time.monotonic()
-                if self._offset is None or now > self._synced + CLOCK_SYNC_S:
-                    self._offset, self._synced = clock_offset(self.stream), now
-                self.arrival.append(arrived - (adc + self._offset) - x.size / self.sr)
-                base = self.adc_base if self.adc_base is not None else adc - pos / self.sr
-                zero = base + self._offset             # sample 0's ADC time, monotonic
-                for j in range(params.shape[0]):
-                    # due: a block after the frame's window ended, on the (smoothed) ADC
-                    # clock — so frames leave evenly even when blocks arrive in bunches
-                    n = n0 + j
-                    end = n / f.rate + f.latency_s     # its window's end, input seconds
-                    due = zero + end + self.block_s + FRAME_MARGIN_S
-                    self.frames.put(due, values[j], audio=n / f.rate)
-            except Exception as e:  # the analysis must not die silently: end the input
-                self.errors.append(f"microphone analysis failed: {type(e).__name__}: {e}")
-                self.frames.close()
                 return
+        while block is not None:
+            self._analyse(*block)
+            try:
+                block = self._blocks.get_nowait()
+            except queue.Empty:
+                block = None
+
+    def _analyse(self, arrived: float, adc: float, pos: int, x: np.ndarray) -> None:
+        """One block → its frames into the queue, each due a block after its window ended
+        on the (smoothed) ADC clock, so frames leave evenly even when blocks come in
+        bunches; a failure ends the input with one error line."""
+        f = self.follower
+        try:
+            n0 = f.count
+            params = f.push(x)
+            self.level_db, self.gate_open = f.level_db, f.gate_open
+            if not params.shape[0]:
+                return
+            values = self.to_servo(params)
+            self.jaw_value = float(values[-1, self.jaw])
+            now = time.monotonic()
+            if self._offset is None or now > self._synced + CLOCK_SYNC_S:
+                self._offset, self._synced = clock_offset(self.stream), now
+            self.arrival.append(arrived - (adc + self._offset) - x.size / self.sr)
+            base = self.adc_base if self.adc_base is not None else adc - pos / self.sr
+            zero = base + self._offset             # sample 0's ADC time, monotonic
+            lag = f.latency_s + self.block_s + FRAME_MARGIN_S
+            for j in range(params.shape[0]):
+                n = n0 + j                         # its window ends at n/rate + latency
+                self.frames.put(zero + n / f.rate + lag, values[j], audio=n / f.rate)
+            self._next_due = zero + f.count / f.rate + lag
+        except Exception as e:  # the analysis must not die silently: end the input
+            self.errors.append(f"microphone analysis failed: {type(e).__name__}: {e}")
+            self.frames.close()
 
     def start(self) -> None:
-        self._worker.start()
         self.stream.start()
 
     def close(self) -> None:
-        self._stop.set()
         try:
             self.stream.stop()
         finally:
             self.stream.close()
-            self._worker.join(timeout=2.0)
             self.frames.close()
 
     @property

@@ -11,6 +11,7 @@ Settings are data (``lipmodel/data/acoustic.toml``).
 
 from __future__ import annotations
 
+import math
 import os
 from dataclasses import dataclass, replace
 from typing import Any
@@ -185,6 +186,17 @@ def _ramp(x: np.ndarray, pair: tuple[float, float]) -> np.ndarray:
     return np.minimum(np.maximum((x - a) / (b - a), 0.0), 1.0)  # (np.clip: 3× slower here)
 
 
+def _ramp1(x: float, pair: tuple[float, float]) -> float:
+    """:func:`_ramp` of one number."""
+    a, b = pair
+    return min(max((x - a) / (b - a), 0.0), 1.0)
+
+
+def _pole_step(x: float, a: float, prev: float) -> float:
+    """One step of :func:`_one_pole`."""
+    return x if a == 0.0 else a * prev + (1.0 - a) * x
+
+
 def _pole(time_s: float, dt: float) -> float:
     """One-pole coefficient for a time constant (0: no smoothing)."""
     return 0.0 if time_s <= 0 else float(np.exp(-dt / time_s))
@@ -264,6 +276,7 @@ class AcousticFollower:
         self._lips[:, INDEX["open_jaw"]] = 0.0
         self._closed = p["closed"].copy()
         self._closed[INDEX["open_jaw"]] = 0.0
+        self._poses = np.vstack([self._lips, self._closed])  # (4, 21): one frame's blend
         # input: samples from absolute index ``_start`` on (the window before sample 0 is 0)
         self._buf = np.zeros(self._half, dtype=np.float64)
         self._start = -self._half
@@ -302,7 +315,7 @@ class AcousticFollower:
         if self._flushed:
             raise RuntimeError("push after flush: make a new follower")
         x = np.asarray(samples, dtype=np.float64).reshape(-1)
-        if not np.all(np.isfinite(x)):
+        if not math.isfinite(x.sum()):  # (a sum is finite only if every sample is)
             x = np.nan_to_num(x, nan=0.0, posinf=1.0, neginf=-1.0)
         self._buf = np.concatenate([self._buf, x])
         self._total += x.size
@@ -321,17 +334,21 @@ class AcousticFollower:
     def _frames(self, available: int) -> np.ndarray:
         """Every frame whose window ends at or before absolute sample ``available``."""
         # frame n is complete when centre(n) - half + window <= available
-        n_max = int(np.floor((available - self.window + self._half)
-                             * self.rate / self.sample_rate)) + 2
+        n_max = math.floor((available - self.window + self._half)
+                           * self.rate / self.sample_rate) + 2
         while n_max > self.count and self._end(n_max - 1) > available:
             n_max -= 1
-        n = np.arange(self.count, max(n_max, self.count))
-        if n.size == 0:
+        if n_max <= self.count:
             return np.zeros((0, N_PARAMS))
-        begin = self._centre(n) - self._half - self._start          # (k,) into the buffer
-        frames = self._buf[begin[:, None] + np.arange(self.window)]  # (k, W)
-        out = self._map(self._features(frames))
-        self.count = int(n[-1]) + 1
+        if n_max == self.count + 1:  # a live follower's usual push: one frame, in floats
+            b = self._centre_of(self.count) - self._half - self._start
+            out = self._one(self._buf[b:b + self.window])
+        else:
+            n = np.arange(self.count, n_max)
+            begin = self._centre(n) - self._half - self._start      # (k,) into the buffer
+            frames = self._buf[begin[:, None] + np.arange(self.window)]  # (k, W)
+            out = self._map(self._features(frames))
+        self.count = n_max
         keep = self._centre_of(self.count) - self._half - self._start
         self._buf = self._buf[max(keep, 0):]
         self._start += max(keep, 0)
@@ -349,6 +366,47 @@ class AcousticFollower:
                 "f1": e[:, 1] / np.maximum(e[:, 0], tiny),
                 "f2": e[:, 3] / np.maximum(e[:, 2], tiny),
                 "low": e[:, 4] / np.maximum(e[:, 5], tiny)}
+
+    def _one(self, frame: np.ndarray) -> np.ndarray:
+        """:meth:`_features` and :meth:`_map` of one window (W,), the same frame (within
+        1e-12) in Python floats: on a live input each push makes one frame, and there the
+        ~60 array calls on one-element arrays cost more than the sums they do."""
+        s = self.settings
+        power = float(np.dot(frame, frame)) / frame.size
+        level = 10.0 * math.log10(max(power, 10.0 ** (SILENT_DB / 10.0))) + s.gain_db
+        spec = np.abs(np.fft.rfft(frame * self._taper, n=self._nfft)) ** 2
+        e0, e1, e2, e3, e4, e5 = (spec @ self._bands).tolist()
+        tiny = 1e-30
+        f1, f2, low = e1 / max(e0, tiny), e3 / max(e2, tiny), e4 / max(e5, tiny)
+        voiced = level >= s.gate_db
+        heard = level if voiced else SILENT_DB
+        env = max(heard, self._env - self._drop)
+        env_c = min(max(env, s.floor_db - 1.0), s.ceiling_db)
+        loud_db = _pole_step(env_c, self._a_attack, self._loud_db)
+        loud = _ramp1(loud_db, (s.floor_db, s.ceiling_db))
+        if voiced:  # (noise has no vowel shape: the last one is held through silence)
+            self._open = _ramp1(f1, s.open_f1_hz)
+            self._round = _ramp1(f2, s.round_f2_hz)
+            self._spread = _ramp1(f2, s.spread_f2_hz)
+        a = self._a_shape
+        open_s = self._open_s = _pole_step(self._open, a, self._open_s)
+        round_s = self._round_s = _pole_step(self._round, a, self._round_s)
+        spread_s = self._spread_s = _pole_step(self._spread, a, self._spread_s)
+        peak = max(heard, self._peak - self._peak_drop)
+        drop = peak - level
+        murmur = max(_ramp1(low, s.murmur_low) * _ramp1(drop, s.murmur_drop_db),
+                     _ramp1(drop, s.dip_db)) if voiced else 0.0
+        since = 0.0 if voiced else self._since_voiced + 1.0
+        pressed = 1.0 if not voiced and since <= self._pause_frames else 0.0
+        close = _pole_step(max(murmur, pressed), self._a_close, self._close)
+        self._env, self._peak, self._loud_db = env, peak, loud_db
+        self._close, self._since_voiced = close, since
+        self.level_db, self.loudness, self.gate_open = level, loud, voiced
+        w = loud * (1.0 - close)
+        out = np.dot((w * open_s, w * round_s, w * spread_s, close), self._poses)
+        out[INDEX["open_jaw"]] = s.jaw_max * loud * (
+            1.0 - s.jaw_openness + s.jaw_openness * open_s) * (1.0 - s.closure_jaw * close)
+        return np.minimum(np.maximum(out, LOWER), UPPER)[None]
 
     def _map(self, ft: dict[str, np.ndarray]) -> np.ndarray:
         """Features → smoothed loudness, openness, rounding, spreading, closure → (k, 21)."""

@@ -150,3 +150,66 @@ def test_stop_ends_a_live_run_at_neutral(simulate, sim_rig_path):
             bus.close()
         _ends_safe(sim, rig)
     assert log.end_reason == "interrupted" and log.torque_released
+
+
+class _WaveSource:
+    """A live input that makes its frames when the queue asks (a microphone's analysis):
+    frame k due at t0 + k/RATE, made no earlier than just before that; after ``n`` frames
+    the input ends."""
+
+    def __init__(self, rig, n: int) -> None:
+        self.rig, self.n, self.k = rig, n, 0
+        self.t0 = time.monotonic() + 0.35                # after the pre-roll
+        self.threads: set[str] = set()
+        self.waits = 0
+
+    def fill(self, frames: FrameQueue, timeout: float) -> None:
+        self.threads.add(threading.current_thread().name)
+        if self.k >= self.n:
+            frames.close()
+            return
+        due = self.t0 + self.k / RATE
+        wait = due - time.monotonic()
+        if wait > timeout:                               # nothing to make yet
+            self.waits += 1
+            time.sleep(timeout)
+            return
+        time.sleep(max(0.0, wait))
+        v = self.rig.neutral.copy()
+        v[0] += 150.0 * (1 - np.cos(2 * np.pi * self.k / 50)) / 2
+        frames.put(due, v, audio=self.k / RATE)
+        self.k += 1
+
+
+def test_a_source_makes_its_frames_in_the_streamers_thread_and_they_leave_on_time(
+        simulate, sim_rig_path):
+    """A queue with a source asks it for frames when empty, in the thread that sends them
+    (one wake-up a frame for both); the frames leave at their due times, through the clamp,
+    and the run ends at neutral when the source closes the queue."""
+    rig = load_rig(sim_rig_path)
+    jaw = rig.channels[0]
+    n = 120
+    with simulate(rig) as sim:
+        source = _WaveSource(rig, n)
+        frames = FrameQueue(len(rig.channels), source=source)
+        bus = open_bus(rig, port=sim.port)
+        bus.connect()
+        streamer = Streamer(bus, rig, None, None, StreamConfig(rate=RATE))
+        log: list = []
+        th = threading.Thread(target=lambda: log.append(streamer.run_frames(frames)),
+                              name="the-streamer")
+        try:
+            th.start()
+            th.join(timeout=20)
+        finally:
+            bus.close()
+        goals = sim.recorder.goals_of(jaw.id)
+        _ends_safe(sim, rig)
+    (log,) = log
+    assert source.threads == {"the-streamer"} and source.waits > 0
+    assert log.end_reason == "end of input" and log.neutral_reached and log.torque_released
+    streamed = np.isfinite(log.frame_audio)
+    assert streamed.sum() >= n - 3
+    late = np.asarray(log.frame_late)[streamed]
+    assert np.median(np.abs(late)) < 0.003
+    assert goals[:, 1].max() > jaw.neutral + 140         # the wave got through
