@@ -197,7 +197,7 @@ class MicInput:
         The next frame's due time is known a frame ahead and its block has nearly always
         come by then, so this first sleeps until it: one wake-up per frame both makes the
         frame and sends it (a worker thread woken by each block, handing each frame on to
-        the streamer, cost a third of the session's CPU in wake-ups alone)."""
+        the streamer, cost a wake-up and a thread switch more per frame)."""
         end = time.monotonic() + timeout
         if self._next_due is not None:
             delay = min(self._next_due, end) - time.monotonic()
