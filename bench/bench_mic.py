@@ -11,7 +11,9 @@ reached the wire). ``animatronic mic`` runs as its own process too, so its CPU i
 - latency: vowel-like bursts (150 ms, 350 ms apart): each burst reaching the sink → the
   first jaw goal that opens on the wire; median and p99 (target ≤ 30 ms plus the input
   buffer: the input stream's latency and its block);
-- CPU: the mic process's CPU time over its session (% of one core; target ≤ 10);
+- CPU: the mic process's CPU time over its session (% of one core; target ≤ 10), beside
+  the same run's floor (``bench.floor``: a bare 100 Hz goal write and proof read on the
+  same simulator, no SDK or numpy in its loop — where wake-ups are dear, it shows here);
 - correlation: a spoken recording's loudness envelope (30 ms RMS every 10 ms, dB) against
   the jaw goals in force on the wire, at the best lag (target ≥ 0.8).
 """
@@ -42,6 +44,7 @@ RATE = 22050
 BURSTS = 20
 BURST_S, GAP_S = 0.15, 0.35
 LEAD_IN_S = 3.0  # the mic process starts (imports, connect) before the sound
+FLOOR_S = 8.0  # how long the bare loop that is the CPU row's baseline runs
 TEXT = ("Mama made Bob a bamboo map, and Pam bought a plum pie. Hello from animatronic. "
         "My mother made maple muffins. Please pass me the map.")
 
@@ -104,6 +107,24 @@ def _session(audio: np.ndarray, tmp: Path, name: str) -> dict[str, Any]:
     goals = hw_sim.load(rec).goals_of(rig.channel("jaw_open").id)
     return {"report": json.loads(report.read_text()), "goals": goals, "t_audio": t_audio,
             "closed": rig.channel("jaw_open").neutral}
+
+
+def _floor(tmp: Path) -> float:
+    """CPU of ``bench.floor`` (a bare 100 Hz goal write + proof read loop) on its own
+    simulator, in its own process, for FLOOR_S: the same-run baseline [% core]."""
+    env = dict(os.environ, PYTHONPATH=str(REPO))
+    sim = subprocess.Popen([sys.executable, "-m", "animatronic", "sim", "--rig",
+                            "sim-dynamixel"], stdout=subprocess.PIPE,
+                           stderr=subprocess.DEVNULL, text=True, env=env)
+    try:
+        port = sim.stdout.readline().split(maxsplit=1)[1].strip()
+        out = subprocess.run([sys.executable, "-m", "bench.floor", port, str(FLOOR_S)],
+                             capture_output=True, text=True, timeout=60, env=env,
+                             cwd=REPO, check=True).stdout
+    finally:
+        sim.send_signal(signal.SIGINT)
+        sim.wait(timeout=30)
+    return float(json.loads(out)["cpu_percent"])
 
 
 def _bursts() -> tuple[np.ndarray, np.ndarray]:
@@ -170,7 +191,8 @@ def run(quick: bool) -> list[Row]:
                             best[0], "", target=">= 0.8"))
             cpu = [x["report"]["cpu_percent"] for x in (s, sp)]
             rows.append(Row("mic", "CPU of the mic session at 100 Hz (9 servos)",
-                            float(np.mean(cpu)), "% core", target="<= 10"))
+                            float(np.mean(cpu)), "% core", baseline=_floor(tmp),
+                            baseline_name="bare 100 Hz write + reply loop", target="<= 10"))
     finally:
         if own is not None:
             subprocess.run([str(REPO / ".ci" / "sound-server"), "stop", own], timeout=60,

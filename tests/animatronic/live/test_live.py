@@ -138,7 +138,7 @@ def test_three_queued_lines_in_order_then_an_interruption(session):
     assert s.mouth.wait_idle(40)
     said = [e for e in s.events if e["event"] == "said"]
     assert [e["text"] for e in said] == LINES
-    assert all(e["reason"] == "end of line" and e["frames"] > 20 for e in said)
+    assert all(e["reason"] == "end of line" and e["frames"] > 20 for e in said), said
     starts = [e["t"] for e in s.events if e["event"] == "start"]
     assert starts == sorted(starts) and len(starts) == 3
     # a long line, cut short by an urgent one as soon as it is heard
