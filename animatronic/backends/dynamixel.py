@@ -209,7 +209,6 @@ class DynamixelBus(SdkBus):
 
     def _make_groups(self) -> None:
         ct = self.table["control_table"]
-        self._ids_u8 = np.array(self.ids, dtype=np.uint8)
         self._pos_read = sdk.GroupSyncRead(self._port, self._ph, *ct["present_position"])
         self._err_read = sdk.GroupSyncRead(self._port, self._ph, *ct["hardware_error_status"])
         self._wd_read = sdk.GroupSyncRead(self._port, self._ph, *ct["bus_watchdog"])
@@ -260,10 +259,10 @@ class DynamixelBus(SdkBus):
         self._keep_watchdog()
         # GroupSyncWrite's parameter block (id + 4 bytes LE per servo), packed at once and
         # handed to the SDK's own sync-write transmitter in one call.
-        on = mask.tolist()
-        goals = np.rint(values).astype(np.int64).tolist()
-        pairs = [x for i, g, m in zip(self.ids, goals, on, strict=True) if m for x in (i, g)]
-        param = list(struct.pack("<" + "Bi" * (len(pairs) // 2), *pairs))
+        ids = [i for i, m in zip(self.ids, mask.tolist(), strict=True) if m]
+        goals = np.rint(values[mask]).astype(np.int64).tolist()
+        pairs = [x for pair in zip(ids, goals, strict=True) for x in pair]
+        param = list(struct.pack("<" + "Bi" * len(ids), *pairs))
         addr, size = self.table["control_table"]["goal_position"]
         result = self._io(self._ph.syncWriteTxOnly, self._port, addr, size, param,
                           len(param))
