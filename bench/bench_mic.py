@@ -42,7 +42,9 @@ from lipmodel.speech import synthesize
 REPO = Path(__file__).resolve().parents[1]
 RATE = 22050
 BURSTS = 20
-BURST_S, GAP_S = 0.15, 0.3537  # (not a whole number of frames: each burst meets the frame grid at another phase)
+#: Bursts 503.7 ms apart, not a whole number of frames: each one meets the frame grid at
+#: another phase (500 ms put all 20 at one phase, and a run's median moved by a frame).
+BURST_S, GAP_S = 0.15, 0.3537
 LEAD_IN_S = 3.0  # the mic process starts (imports, connect) before the sound
 FLOOR_S = 8.0  # how long the bare loop that is the CPU row's baseline runs
 TEXT = ("Mama made Bob a bamboo map, and Pam bought a plum pie. Hello from animatronic. "

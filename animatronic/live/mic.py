@@ -1,10 +1,10 @@
 """A puppeteer's microphone: a sounddevice input stream drives the mouth live.
 
 The input callback copies each block (and keeps it in a ring for the monitor output); the
-streamer's own thread, when it wants the next frame, turns the blocks into lip frames with :class:`lipmodel.speech.acoustic.
-AcousticFollower` (loudness → jaw, spectral shape → rounding / spreading and lip opening,
-pauses and murmurs → closed lips), maps them through the rig's sources and tables, and
-queues each servo frame with the time it should leave — a block after its sound, on the
+streamer's own thread, when it wants the next frame, turns the blocks into lip frames
+with :class:`lipmodel.speech.acoustic.AcousticFollower` (loudness → jaw, spectral shape →
+rounding / spreading and lip opening, pauses and murmurs → closed lips), maps them
+through the rig's sources and tables, and queues each servo frame with the time it should leave — a block after its sound, on the
 input's own (ADC) clock, so frames leave evenly even when blocks arrive in bunches. The
 runtime's streamer sends them
 (:meth:`animatronic.runtime.stream.Streamer.run_frames`): the same last-moment clamp,

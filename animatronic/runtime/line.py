@@ -97,15 +97,16 @@ def play_line(bus: Bus, rig: Rig, servo: ServoTrack, samples: np.ndarray, sample
     ``duration``: how much audio the line lasts (default: all of ``samples``);
     ``report_duration``: the part of it the report counts as said (default ``duration``).
     ``stop``: set from anywhere to end the line early, safely (``stop_reason`` names it in
-    the log). ``wav``: also write what was played. ``held``: (goals, monotonic time[, log]) the
-    previous clause ended holding (:class:`Held`), to go on from on its frame clock and
-    with its fit to the bus.
+    the log). ``wav``: also write what was played. ``held``: where the previous clause
+    ended holding (:class:`Held`: goals, monotonic time, its log; or a plain (goals, time)),
+    to go on from on its frame clock and with its fit to the bus.
 
     ``output``: an audio output that is the caller's (a text said clause by clause is one
     continuous sound): ``samples`` must already be fed to it, starting at ``offset`` s of
     its audio; it is started if it is not playing, and stopped only if the line ends early.
-    The servo track, the report and ``played_s`` are then on that output's audio time. Faults of the hardware do not raise:
-    they end the line at neutral and are in the result's log and code.
+    The servo track, the report and ``played_s`` are then on that output's audio time.
+    Faults of the hardware do not raise: they end the line at neutral and are in the
+    result's log and code.
     """
     say = say or (lambda line: print(line, file=sys.stderr))
     config = config or StreamConfig()

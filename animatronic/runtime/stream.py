@@ -245,8 +245,8 @@ class Streamer:
         self._still_since = time.monotonic()
         #: end reason when ``stop`` is set (a caller may name its own, e.g. "interrupted")
         self.stop_reason = "stopped by signal"
-        #: (goals, monotonic time sent) a previous clause left the mouth holding: this line
-        #: goes on from there at once (None: from where the servos are read to be)
+        #: where a previous clause left the mouth holding (goals, when they left, its log):
+        #: this line goes on from there at once (None: from where the servos are read to be)
         self.held: Held | None = None
         self._hold_end = False  # (run's end is "hold": the next part takes the next frame)
         self._fit_kept = False  # (the fit is the held part's before)
@@ -450,9 +450,9 @@ class Streamer:
         self.prev = np.where(np.isfinite(pos), pos, self.rig.neutral)
         self.prev = np.clip(self.prev, self.bus.lower, self.bus.upper)
         if self.held is not None:  # the goals the servos are heading for, and their time
-            self.prev = np.clip(np.asarray(self.held[0], float), self.bus.lower,
+            self.prev = np.clip(np.asarray(self.held.goals, float), self.bus.lower,
                                 self.bus.upper)
-            self.prev_t = float(self.held[1])
+            self.prev_t = float(self.held.t)
             self._unproven = True  # a reply must follow before the next step counts
         else:
             # the first goal is where the mouth is: the first move is then judged (by the
@@ -491,7 +491,7 @@ class Streamer:
         # period after the last one of that clause (the frame clock runs on; at once if
         # that is past)
         deadline = (time.monotonic() if self.held is None
-                    else min(float(self.held[1]), time.monotonic()))
+                    else min(float(self.held.t), time.monotonic()))
         last_audio, audio_moved = -1.0, time.monotonic()
         frame = 0
         while True:

@@ -237,7 +237,6 @@ def test_say_on_a_slow_maestro_ends_at_neutral_from_a_pose_far_from_it(tmp_path,
         assert abs(g[-1, 1] / 4.0 - c.neutral) <= 1.0, (c.name, g[-1, 1] / 4.0)
 
 
-
 def test_a_ramp_to_neutral_whose_frames_come_late_takes_longer_and_gets_there(sim_rig_path,
                                                                             tmp_path):
     """A host so loaded that each of the ramp's frames takes 35 ms (here its heartbeat
